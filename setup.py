@@ -1,0 +1,72 @@
+"""
+Build script of the synchro_ros ament_python package.
+
+Works both ways the project is installed:
+
+- ``pip install .`` into a virtual environment: console scripts land in the
+  environment's ``bin/`` (pip builds a wheel and writes the entry-point scripts
+  itself; ``setup.cfg``'s ``install_scripts`` does not apply to wheels).
+- ``colcon build``: ``setup.cfg`` sends the scripts to ``lib/synchro_ros`` so that
+  ``ros2 run synchro_ros <executable>`` finds them.
+
+ROS 2 packages (rclpy, message packages) are deliberately not in
+``install_requires``: in a ROS workspace they come from the distribution, in a
+virtual environment from ``requirements.txt``.
+"""
+
+from glob import glob
+import os
+
+from setuptools import find_packages
+from setuptools import setup
+
+PACKAGE_NAME = 'synchro_ros'
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+# One line per executable that exists; add yours when your code lands.
+CONSOLE_SCRIPTS = [
+    'synchro_sim = synchro_ros.cli.sim:main',
+]
+
+
+def _read_version() -> str:
+    """Return ``__version__`` from synchro_ros/__init__.py without importing it."""
+    with open(os.path.join(HERE, PACKAGE_NAME, '__init__.py'), encoding='utf-8') as init:
+        for line in init:
+            if line.startswith('__version__'):
+                return line.split('=', 1)[1].strip().strip('\'"')
+    raise RuntimeError('__version__ not found in synchro_ros/__init__.py')
+
+
+def _data_files() -> list:
+    """Return the data_files list: ament index marker, package.xml, presets."""
+    # Paths are relative to the source tree: pip and colcon run setup.py from there.
+    files = [
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
+        ('share/' + PACKAGE_NAME, ['package.xml']),
+        ('share/' + PACKAGE_NAME + '/config', sorted(glob('config/*.yaml'))),
+    ]
+    foxglove = sorted(glob('foxglove/*.json'))
+    if foxglove:
+        files.append(('share/' + PACKAGE_NAME + '/foxglove', foxglove))
+    return files
+
+
+setup(
+    name=PACKAGE_NAME,
+    version=_read_version(),
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=_data_files(),
+    python_requires='>=3.10',
+    install_requires=['numpy', 'scipy', 'mcap', 'pyyaml'],
+    extras_require={'plot': ['matplotlib']},
+    zip_safe=True,
+    maintainer='synchro_ros maintainers',
+    maintainer_email='synchro_ros@example.com',
+    description='Digital twin of a gearbox synchronizer for ROS 2 Jazzy.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': CONSOLE_SCRIPTS,
+    },
+)
