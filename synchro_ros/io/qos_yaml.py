@@ -9,9 +9,8 @@ Foxy-era RMWs reported other "infinite" values; :func:`from_yaml` reads all of t
 from dataclasses import dataclass
 from typing import List, Sequence
 
-import yaml
-
 from synchro_ros.errors import ConfigError
+import yaml
 
 DURATION_INFINITE_NS = 0x7FFFFFFFFFFFFFFF
 _NS_PER_S = 1_000_000_000

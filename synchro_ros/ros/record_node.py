@@ -1,0 +1,370 @@
+"""Record ROS 2 topics to a rosbag2-compatible MCAP session (``synchro_record``).
+
+:class:`SessionRecorder` is the reusable part: it subscribes with ``raw=True`` (exact
+CDR bytes), asks for a QoS compatible with every publisher, as rosbag2 does, and
+writes through :class:`~synchro_ros.io.session_writer.SessionWriter`. A file error
+stops recording, never the node: the recorder turns ``failed`` and reports it
+through :meth:`SessionRecorder.diagnostic_status`.
+"""
+
+import argparse
+import signal
+import sys
+import threading
+from typing import Callable, Dict, List, Mapping, Optional, Sequence
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from synchro_ros.errors import ConfigError, SessionFileError, SynchroError
+from synchro_ros.io.qos_yaml import DURATION_INFINITE_NS, QosProfile as FileQos, to_yaml
+from synchro_ros.io.session_writer import COMPRESSIONS, SessionWriter, WriterConfig
+
+SUBSCRIPTION_DEPTH = 1000  # deep queue: a 1 kHz topic survives a ~1 s executor stall
+
+
+def _duration_ns(duration: object) -> int:
+    ns = int(getattr(duration, 'nanoseconds', DURATION_INFINITE_NS))
+    return DURATION_INFINITE_NS if ns < 0 else min(ns, DURATION_INFINITE_NS)
+
+
+def offered_profile(qos: QoSProfile) -> FileQos:
+    """Return the file-side description of a publisher's offered QoS.
+
+    :param qos: ``TopicEndpointInfo.qos_profile`` of a publisher.
+    :return: the profile as ``offered_qos_profiles`` stores it.
+    """
+    return FileQos(
+        history=qos.history.name.lower(), depth=int(qos.depth),
+        reliability=qos.reliability.name.lower(), durability=qos.durability.name.lower(),
+        deadline_ns=_duration_ns(qos.deadline), lifespan_ns=_duration_ns(qos.lifespan),
+        liveliness=qos.liveliness.name.lower(),
+        liveliness_lease_duration_ns=_duration_ns(qos.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
+
+
+def request_qos(offers: Sequence[QoSProfile]) -> QoSProfile:
+    """Return a subscription QoS that connects to every offer (rosbag2's rule).
+
+    Reliable only if all publishers are reliable; transient local only if all are.
+
+    :param offers: the publishers' QoS profiles.
+    :return: the profile to subscribe with.
+    """
+    reliable = bool(offers) and all(
+        o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    latched = bool(offers) and all(
+        o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def _is_hidden(topic: str) -> bool:
+    return any(part.startswith('_') for part in topic.split('/') if part)
+
+
+class SessionRecorder:
+    """Record topics of a node's graph into a session file.
+
+    Usage from a node: ``rec = SessionRecorder(node, WriterConfig(directory=...),
+    topics=['joint_states', 'phase'], metadata={'synchro_ros': session_metadata(...)})``,
+    ``rec.start()`` (returns the path), ``rec.stop()`` (returns the files), and put
+    ``rec.diagnostic_status()`` into ``/diagnostics``.
+    """
+
+    def __init__(self, node: Node, config: WriterConfig,
+                 topics: Optional[Sequence[str]] = None,
+                 metadata: Optional[Mapping[str, Mapping[str, str]]] = None,
+                 exclude: Sequence[str] = (),
+                 time_source_ns: Optional[Callable[[], int]] = None,
+                 discovery_period_s: float = 0.25,
+                 name: Optional[str] = None) -> None:
+        """Prepare a recorder; nothing is subscribed before :meth:`start`.
+
+        :param node: the node that owns subscriptions and timers.
+        :param config: where and how to write.
+        :param topics: topic names (relative names resolve in the node's namespace);
+            None records every non-hidden topic, as discovered.
+        :param metadata: MCAP metadata records written into each file.
+        :param exclude: absolute topic names never recorded.
+        :param time_source_ns: log-time source [ns]; the node's clock if None (use the
+            simulation time here when the twin is the clock).
+        :param discovery_period_s: how often new publishers are looked for [s].
+        :param name: session file base name; default ``synchro_<time>``.
+        """
+        self._node = node
+        self._config = config
+        self._wanted = None if topics is None else {self._resolve(t) for t in topics}
+        self._metadata = metadata
+        self._exclude = set(exclude)
+        self._now_ns = time_source_ns or (lambda: node.get_clock().now().nanoseconds)
+        self._discovery_period_s = discovery_period_s
+        self._name = name
+        self._lock = threading.Lock()
+        self._writer: Optional[SessionWriter] = None
+        self._subscriptions: Dict[str, object] = {}
+        self._skipped: Dict[str, str] = {}
+        self._timers: List[object] = []
+        self._state = 'idle'
+        self._error = ''
+        self._files: List = []
+
+    def _resolve(self, topic: str) -> str:
+        try:
+            return self._node.resolve_topic_name(topic)
+        except Exception:  # noqa: B902 - invalid name: keep it, it will never match
+            return topic
+
+    # -- public ----------------------------------------------------------------
+    @property
+    def state(self) -> str:
+        """Return ``idle``, ``recording`` or ``failed``."""
+        return self._state
+
+    @property
+    def error(self) -> str:
+        """Return the failure message; empty unless failed."""
+        return self._error
+
+    @property
+    def files(self) -> List:
+        """Return the files of the current or last session."""
+        return list(self._writer.files) if self._writer else list(self._files)
+
+    @property
+    def message_count(self) -> int:
+        """Return messages written in the current or last session."""
+        return self._writer.message_count if self._writer else 0
+
+    @property
+    def topics(self) -> List[str]:
+        """Return the topics subscribed so far."""
+        return sorted(self._subscriptions)
+
+    def start(self):
+        """Create the session file and start subscribing.
+
+        :return: the path of the new file.
+        :raises SessionFileError: if the file cannot be created (state ``failed``).
+        """
+        if self._state == 'recording':
+            return self._writer.path
+        self._error = ''
+        self._skipped = {}
+        self._writer = SessionWriter(self._config, metadata=self._metadata, name=self._name)
+        try:
+            path = self._writer.open()
+        except SessionFileError as exc:
+            self._fail(exc)
+            raise
+        self._state = 'recording'
+        self._timers = [
+            self._node.create_timer(self._discovery_period_s, self._discover),
+            self._node.create_timer(self._config.max_loss_s / 4.0, self._poll),
+        ]
+        self._discover()
+        self._node.get_logger().info(f'recording to {path}')
+        return path
+
+    def stop(self) -> List:
+        """Stop subscribing and finish the file (idempotent).
+
+        :return: the files of the session.
+        """
+        self._teardown()
+        with self._lock:
+            if self._writer is not None and self._state == 'recording':
+                try:
+                    self._writer.finish()
+                except SessionFileError as exc:
+                    self._fail(exc)
+                    return self.files
+                self._state = 'idle'
+                self._node.get_logger().info(
+                    f'recorded {self._writer.message_count} messages to '
+                    f'{", ".join(str(f) for f in self._writer.files)}')
+        return self.files
+
+    def diagnostic_status(self, name: str = 'recording') -> DiagnosticStatus:
+        """Return the recording state for ``/diagnostics`` (ERROR when failed).
+
+        :param name: the status name.
+        :return: a DiagnosticStatus with state, file, message count and error.
+        """
+        level = {'failed': DiagnosticStatus.ERROR}.get(self._state, DiagnosticStatus.OK)
+        path = self._writer.path if self._writer else None
+        message = self._error if self._state == 'failed' else self._state
+        values = [KeyValue(key='state', value=self._state),
+                  KeyValue(key='file', value=str(path or '')),
+                  KeyValue(key='messages', value=str(self.message_count)),
+                  KeyValue(key='topics', value=','.join(self.topics))]
+        if self._skipped:
+            values.append(KeyValue(key='skipped', value=','.join(sorted(self._skipped))))
+        return DiagnosticStatus(level=level, name=name, message=message, values=values,
+                                hardware_id=self._node.get_fully_qualified_name())
+
+    # -- internals -------------------------------------------------------------
+    def _fail(self, exc: Exception) -> None:
+        self._state = 'failed'
+        self._error = str(exc)
+        self._node.get_logger().error(self._error)
+        self._teardown()
+
+    def _teardown(self) -> None:
+        for timer in self._timers:
+            self._node.destroy_timer(timer)
+        self._timers = []
+        for sub in self._subscriptions.values():
+            self._node.destroy_subscription(sub)
+        self._subscriptions = {}
+
+    def _poll(self) -> None:
+        with self._lock:
+            if self._state != 'recording':
+                return
+            try:
+                self._writer.poll()
+            except SessionFileError as exc:
+                self._fail(exc)
+
+    def _discover(self) -> None:
+        if self._state != 'recording':
+            return
+        for topic, types in self._node.get_topic_names_and_types():
+            if topic in self._subscriptions or topic in self._skipped or not types:
+                continue
+            if topic in self._exclude:
+                continue
+            if self._wanted is None:
+                if _is_hidden(topic):
+                    continue
+            elif topic not in self._wanted:
+                continue
+            self._subscribe(topic, types[0])
+
+    def _subscribe(self, topic: str, type_name: str) -> None:
+        offers = [info.qos_profile for info in self._node.get_publishers_info_by_topic(topic)]
+        if not offers:
+            return  # No publisher yet: its QoS decides ours, so wait for it.
+        try:
+            msg_class = _import_message(type_name)
+            with self._lock:
+                self._writer.add_topic(topic, type_name,
+                                       to_yaml([offered_profile(o) for o in offers]))
+        except SessionFileError as exc:
+            self._fail(exc)
+            return
+        except (SynchroError, ImportError, AttributeError) as exc:
+            self._skipped[topic] = str(exc)
+            self._node.get_logger().warning(f'not recording {topic} ({type_name}): {exc}')
+            return
+        add = self._writer.add_message
+        now_ns = self._now_ns
+        lock = self._lock
+
+        def on_message(data: bytes, info: dict) -> None:
+            log_time_ns = now_ns()
+            with lock:
+                if self._state != 'recording':
+                    return
+                try:
+                    add(topic, data, log_time_ns, info.get('source_timestamp') or log_time_ns,
+                        info.get('publication_sequence_number') or 0)
+                except SessionFileError as exc:
+                    self._fail(exc)
+
+        self._subscriptions[topic] = self._node.create_subscription(
+            msg_class, topic, on_message, request_qos(offers), raw=True)
+
+
+def _import_message(type_name: str):
+    """Return the Python class of ``pkg/msg/Type`` (ImportError if not installed)."""
+    import importlib
+    parts = type_name.split('/')
+    if len(parts) != 3:
+        raise ImportError(f'unsupported type name {type_name!r}')
+    module = importlib.import_module(f'{parts[0]}.{parts[1]}')
+    return getattr(module, parts[2])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser of ``synchro_record``."""
+    parser = argparse.ArgumentParser(
+        prog='synchro_record',
+        description='Record ROS 2 topics to a rosbag2-compatible MCAP file '
+                    '(synchro_<YYYYmmdd-HHMMSS>.mcap in the output directory).')
+    parser.add_argument('topics', nargs='*', help='topics to record (default: all)')
+    parser.add_argument('-a', '--all', action='store_true',
+                        help='record every non-hidden topic, including ones appearing later')
+    parser.add_argument('-o', '--output-dir', default='.',
+                        help='directory for the session files (default: .)')
+    parser.add_argument('--name', help='base file name instead of synchro_<time>')
+    parser.add_argument('--compression', choices=sorted(COMPRESSIONS), default='zstd',
+                        help='chunk compression (default: zstd)')
+    parser.add_argument('--max-loss-s', type=float, default=1.0,
+                        help='most data a crash may lose [s] (default: 1.0)')
+    parser.add_argument('--split-size-mb', type=float, default=0.0,
+                        help='start a new file past this size [MB]; 0 = never')
+    parser.add_argument('--split-duration-s', type=float, default=0.0,
+                        help='start a new file past this duration [s]; 0 = never')
+    parser.add_argument('--no-fsync', action='store_true',
+                        help='do not fsync after each flush (page cache only)')
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run ``synchro_record`` until SIGINT or SIGTERM, then finish the file."""
+    argv = list(sys.argv if argv is None else ['synchro_record', *argv])
+    args = build_parser().parse_args(remove_ros_args(argv)[1:])
+    try:
+        if args.topics and args.all:
+            raise ConfigError('give topics or --all, not both')
+        config = WriterConfig(directory=args.output_dir, compression=args.compression,
+                              max_loss_s=args.max_loss_s,
+                              split_size_bytes=int(args.split_size_mb * 1e6),
+                              split_duration_s=args.split_duration_s, fsync=not args.no_fsync)
+    except ConfigError as exc:
+        print(f'synchro_record: {exc}', file=sys.stderr)
+        return 2
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    node = rclpy.create_node('synchro_record')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    recorder = SessionRecorder(node, config, topics=args.topics or None, name=args.name)
+    status = 0
+    try:
+        path = recorder.start()
+        print(f'recording to {path}', flush=True)
+        while not stop.is_set() and recorder.state == 'recording':
+            executor.spin_once(timeout_sec=0.1)
+        files = recorder.stop()
+        if recorder.state == 'failed':
+            raise SessionFileError(recorder.error)
+        print(f'recorded {recorder.message_count} messages to '
+              f'{" ".join(str(f) for f in files)}', flush=True)
+    except SynchroError as exc:
+        print(f'synchro_record: {exc}', file=sys.stderr)
+        status = 1
+    finally:
+        recorder.stop()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
