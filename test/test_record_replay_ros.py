@@ -219,6 +219,65 @@ def test_replay_of_session_reproduces_counts(tmp_path):
     assert _counts(dst) == _counts(src) == {'/rp/phase': 1, '/rp/value': 200}
 
 
+def test_disk_error_stops_recording_not_the_node(tmp_path, monkeypatch):
+    """A write error mid-session: recorder failed with ERROR diagnostics, node still spins."""
+    import errno
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+    from synchro_ros.io import session_writer
+    from synchro_ros.io.session_writer import WriterConfig
+    from synchro_ros.ros.record_node import SessionRecorder
+
+    real_fdopen = os.fdopen
+
+    class FullDisk:
+        def __init__(self, stream):
+            self._stream, self._budget = stream, 4000
+
+        def write(self, data):
+            if len(data) > self._budget:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            self._budget -= len(data)
+            return self._stream.write(data)
+
+        def __getattr__(self, name):
+            return getattr(self._stream, name)
+
+    monkeypatch.setattr(session_writer.os, 'fdopen',
+                        lambda fd, *a, **k: FullDisk(real_fdopen(fd, *a, **k)))
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(DOMAIN_ID))
+    try:
+        node = rclpy.create_node('twin_like', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        pub = node.create_publisher(String, 'state', 10)
+        ticks = []
+        node.create_timer(0.002, lambda: (ticks.append(1), pub.publish(String(data='x' * 200))))
+        recorder = SessionRecorder(node, WriterConfig(directory=tmp_path, max_loss_s=0.1,
+                                                      fsync=False), topics=['state'])
+        recorder.start()
+        deadline = time.monotonic() + 10
+        while recorder.state == 'recording' and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert recorder.state == 'failed'
+        assert 'No space left on device' in recorder.error
+        status = recorder.diagnostic_status()
+        assert status.level == status.ERROR and 'No space left' in status.message
+        before = len(ticks)
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert len(ticks) > before + 20  # the node keeps stepping and publishing
+        recorder.stop()
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def _cdr_string(text: str) -> bytes:
     raw = text.encode() + b'\x00'
     return b'\x00\x01\x00\x00' + len(raw).to_bytes(4, 'little') + raw

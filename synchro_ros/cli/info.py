@@ -1,0 +1,134 @@
+"""Summarise an MCAP session file (``synchro_info``); salvage a killed recording.
+
+Works on any rosbag2-compatible MCAP file. For synchro sessions it also lists every
+shift: each message on a topic ending in ``shift_report``
+(diagnostic_msgs/msg/DiagnosticStatus, one KeyValue per metric).
+"""
+
+import argparse
+import json
+from pathlib import Path
+import sys
+from typing import Dict, List, Optional, Sequence
+
+from synchro_ros.errors import SynchroError
+from synchro_ros.io import session_reader
+
+SHIFT_REPORT_TYPE = 'diagnostic_msgs/msg/DiagnosticStatus'
+LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
+
+
+def shift_reports(summary: session_reader.SessionSummary) -> List[Dict[str, object]]:
+    """Return every recorded shift report of a session, in log-time order.
+
+    :param summary: the file's summary (gives the topics to read).
+    :return: dicts with ``topic``, ``time_s`` (from the session start), ``level``,
+        ``name``, ``message`` and ``values`` (key -> value strings).
+    """
+    topics = [t.topic for t in summary.topics
+              if t.topic.endswith('shift_report') and t.type_name == SHIFT_REPORT_TYPE]
+    if not topics:
+        return []
+    reports = []
+    for msg in session_reader.iter_messages(summary.path, topics=topics):
+        status = session_reader.decode_diagnostic_status(msg.data)
+        reports.append({
+            'topic': msg.topic,
+            'time_s': (msg.log_time_ns - summary.start_ns) / 1e9,
+            'level': LEVELS.get(status.level, str(status.level)),
+            'name': status.name,
+            'message': status.message,
+            'values': dict(status.values),
+        })
+    return reports
+
+
+def summary_dict(summary: session_reader.SessionSummary) -> Dict[str, object]:
+    """Return the JSON form of a summary, with its shift reports.
+
+    :param summary: the file's summary.
+    :return: a JSON-serialisable dict.
+    """
+    return {
+        'file': str(summary.path),
+        'profile': summary.profile,
+        'library': summary.library,
+        'message_count': summary.message_count,
+        'start_ns': summary.start_ns,
+        'end_ns': summary.end_ns,
+        'duration_s': summary.duration_s,
+        'compression': summary.compression,
+        'chunk_count': summary.chunk_count,
+        'topics': [{'topic': t.topic, 'type': t.type_name, 'message_count': t.message_count,
+                    'type_hash': t.type_hash} for t in summary.topics],
+        'metadata': summary.metadata,
+        'shifts': shift_reports(summary),
+    }
+
+
+def format_text(info: Dict[str, object]) -> str:
+    """Return the human-readable report of :func:`summary_dict` output.
+
+    :param info: the dict.
+    :return: text lines.
+    """
+    lines = [
+        f'File:         {info["file"]}',
+        f'Profile:      {info["profile"]} ({info["library"]})',
+        f'Duration:     {info["duration_s"]:.3f} s',
+        f'Messages:     {info["message_count"]}',
+        f'Compression:  {info["compression"]} ({info["chunk_count"]} chunks)',
+        'Topics:',
+    ]
+    topics = info['topics']
+    width = max([len(t['topic']) for t in topics] + [5])
+    type_width = max([len(t['type']) for t in topics] + [4])
+    for t in topics:
+        lines.append(f'  {t["topic"]:<{width}}  {t["type"]:<{type_width}}  '
+                     f'{t["message_count"]:>8}')
+    meta = info['metadata'].get('synchro_ros')
+    if meta:
+        lines.append(f'Session:      synchro_ros {meta.get("software_version", "?")}')
+    shifts = info['shifts']
+    if shifts:
+        lines.append(f'Shifts:       {len(shifts)}')
+    for index, shift in enumerate(shifts, 1):
+        lines.append(f'  #{index} at {shift["time_s"]:.3f} s on {shift["topic"]}: '
+                     f'{shift["level"]} {shift["message"]}'.rstrip())
+        for key, value in shift['values'].items():
+            lines.append(f'      {key}: {value}')
+    return '\n'.join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser of ``synchro_info``."""
+    parser = argparse.ArgumentParser(
+        prog='synchro_info',
+        description='Summarise an MCAP session: topics, types, counts, duration, '
+                    'compression and, for synchro sessions, each shift with its report.')
+    parser.add_argument('file', help='MCAP file')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--recover', metavar='OUT',
+                        help='write a complete file OUT from what a killed recorder left')
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run ``synchro_info``; return the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        if args.recover:
+            report = session_reader.recover(Path(args.file), Path(args.recover))
+            print(f'recovered {report.message_count} messages into {report.path} '
+                  f'({report.dropped_bytes} damaged bytes dropped)')
+            return 0
+        info = summary_dict(session_reader.read_summary(Path(args.file)))
+    except SynchroError as exc:
+        print(f'synchro_info: {exc}', file=sys.stderr)
+        return 1
+    print(json.dumps(info, indent=2) if args.json else format_text(info))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
