@@ -1,0 +1,70 @@
+"""
+Sleeve to clutch-gear (dog) tooth contact: geometry and penalty law.
+
+Coordinates: ``z`` is the axial position of the sleeve tooth tips past the dog tooth
+tips [m]; ``s`` is the arc offset of a sleeve tooth from the centre of the gear tooth gap
+[m], wrapped to one pitch (``s > 0``: the sleeve tooth sits ahead of the gap, towards
+the gear tooth that a contact pushes forward).  Teeth are pointed with chamfers at the
+angle delta from the axis and a flat land at the tip.
+
+The normal penetration ``d`` is a continuous function of (z, abs(s)): the smallest of
+the penetrations into the tip land, the chamfer and the straight flank that can touch
+there.  The contact force is the gradient of the penalty energy k*d^2/2 plus damping
+and Coulomb friction along the surface, so the energy ledger closes exactly.
+"""
+
+import math
+from typing import Tuple
+
+NO_CONTACT = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+FRICTION_SPEED_M_S = 0.01  # regularisation of the Coulomb sign
+
+
+def penetration(d: object, z: float, s: float) -> Tuple[float, float, float]:
+    """
+    Return the normal penetration [m] and its unit gradient in (z, abs(s)).
+
+    :param d: the ``Derived`` of the model
+    """
+    if z <= 0.0:
+        return z, 1.0, 0.0
+    a = abs(s)
+    edge = d.half_pitch_arc_m - 2.0 * d.land_half_width_m
+    best = ((a + z * d.tan_dog - edge) * d.cos_dog, d.sin_dog, d.cos_dog)   # chamfers
+    if z < d.dog_pass_m:
+        if a > edge and z < best[0]:
+            best = (z, 1.0, 0.0)                                               # tip lands
+    elif a - d.backlash_arc_m < best[0]:
+        best = (a - d.backlash_arc_m, 0.0, 1.0)                                # flanks
+    return best
+
+
+def dog_force(d: object, k: float, c: float, mu: float, z: float, s: float, v: float,
+              sdot: float) -> Tuple[float, float, float, float, float, float]:
+    """
+    Evaluate the contact.
+
+    :param k: contact stiffness [N/m]
+    :param c: contact damping [N*s/m]
+    :param mu: tooth friction coefficient
+    :param v: sleeve axial velocity relative to the gear [m/s]
+    :param sdot: rate of ``s`` [m/s]
+    :return: (axial force on the sleeve [N], force on the sleeve along +s [N], normal
+        force [N], friction force [N], dissipated power [W], elastic energy [J])
+    """
+    pen, gz, ga = penetration(d, z, s)
+    if pen <= 0.0:
+        return NO_CONTACT
+    sign = 1.0 if s >= 0.0 else -1.0
+    pen_rate = gz * v + ga * sign * sdot
+    energy = 0.5 * k * pen * pen
+    normal = k * pen + c * pen_rate
+    if normal <= 0.0:
+        # The damper would pull: no force; what the spring gives back is lost.
+        return 0.0, 0.0, 0.0, 0.0, -k * pen * pen_rate, energy
+    slide = ga * v - gz * sign * sdot          # along the surface tangent (ga, -gz)
+    fric = mu * normal * math.tanh(slide / FRICTION_SPEED_M_S)
+    f_ax = -normal * gz - fric * ga
+    f_s = sign * (-normal * ga + fric * gz)
+    loss = c * pen_rate * pen_rate + fric * slide
+    return f_ax, f_s, normal, abs(fric), loss, energy

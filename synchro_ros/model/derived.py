@@ -1,0 +1,109 @@
+"""Quantities derived once from the parameters, and the rules that tie groups together."""
+
+import math
+from typing import Any
+
+from synchro_ros.errors import ConfigError
+
+
+class Derived:
+    """Plain attributes the hot path reads (radians, metres, newtons; no lookups).
+
+    :param p: a ``SynchroParams``
+    """
+
+    def __init__(self, p: Any) -> None:
+        c, ch, g, r, s, d, lk = p.cone, p.chamfer, p.gear, p.ring, p.sleeve, p.detent, p.linkage
+        self.sin_alpha = math.sin(math.radians(c.half_angle_deg))
+        self.cone_radius_sum_m = sum(c.mean_radius_m - k * c.radius_step_m for k in range(c.count))
+        self.cone_capacity_m = self.cone_radius_sum_m / self.sin_alpha  # T = mu * F * this
+        self.cone_area_mm2 = sum(
+            2.0 * math.pi * (c.mean_radius_m - k * c.radius_step_m) * c.width_m
+            / math.cos(math.radians(c.half_angle_deg)) for k in range(c.count)) * 1e6
+        self.mu_table = tuple(zip(c.friction_table_slip_rad_s, c.friction_table_mu))
+        # Ring chamfers: R*dphi = tan(delta)*dx; index torque T_i = F*R_i*cot(delta + phi_i).
+        delta_r = math.radians(ch.ring_pointing_angle_deg) / 2.0
+        self.tan_ring = math.tan(delta_r)
+        self.cot_ring = 1.0 / math.tan(delta_r + math.atan(ch.ring_friction_coefficient))
+        self.index_play_rad = math.radians(r.index_play_deg)
+        self.unblock_travel_m = ch.ring_radius_m * self.index_play_rad / self.tan_ring
+        self.ring_axial_per_normal = math.sin(delta_r) + ch.ring_friction_coefficient * math.cos(
+            delta_r)
+        self.boost_tan = math.tan(math.radians(r.boost_angle_deg))
+        # Dog chamfers.
+        delta_d = math.radians(ch.gear_pointing_angle_deg) / 2.0
+        self.sin_dog, self.cos_dog, self.tan_dog = math.sin(delta_d), math.cos(delta_d), \
+            math.tan(delta_d)
+        self.dog_pitch_rad = 2.0 * math.pi / g.dog_teeth
+        self.half_pitch_arc_m = ch.gear_radius_m * self.dog_pitch_rad / 2.0
+        self.backlash_arc_m = ch.gear_radius_m * math.radians(g.backlash_deg) / 2.0  # per side
+        self.tooth_half_width_m = (self.half_pitch_arc_m - self.backlash_arc_m) / 2.0
+        self.land_half_width_m = ch.gear_radius_m * math.radians(g.tip_land_deg) / 2.0
+        self.dog_pass_m = 2.0 * (self.tooth_half_width_m - self.land_half_width_m) / self.tan_dog
+        # Detent: F_axial = n*k*(y0 + y)*tan(gamma +- phi_d) on the ramp.
+        gamma = math.radians(d.ramp_angle_deg)
+        phi_d = math.atan(d.friction_coefficient)
+        self.tan_gamma = math.tan(gamma)
+        self.tan_ramp_fwd = math.tan(gamma + phi_d)
+        self.tan_ramp_back = math.tan(max(gamma - phi_d, 0.0))
+        self.ramp_travel_m = d.max_compression_m / self.tan_gamma
+        self.detent_nk = d.count * d.spring_stiffness_n_per_m
+        self.release_force_n = self.detent_nk * (d.preload_compression_m + d.max_compression_m) \
+            * self.tan_ramp_fwd
+        self.detent_residual_n = d.friction_coefficient * self.detent_nk \
+            * (d.preload_compression_m + d.max_compression_m)
+        breakaway = self.detent_nk * d.preload_compression_m * self.tan_ramp_fwd
+        self.neutral_hold_n = d.neutral_hold_force_n if d.kind == 'strut' else breakaway
+        self.carried_mass_kg = r.mass_kg + (d.mass_kg if d.kind == 'strut' else 0.0)
+        # Sleeve (plus the linkage mass when the linkage is rigid).
+        self.elastic_linkage = lk.stiffness_n_per_m > 0.0
+        self.sleeve_mass_kg = s.mass_kg + (0.0 if self.elastic_linkage else lk.mass_kg)
+        self.force_gain = lk.ratio * lk.efficiency
+        self.unblock_end_m = s.ring_chamfer_position_m + self.unblock_travel_m
+        self.mu0 = c.friction_coefficient
+        mu_design = min((m for _, m in self.mu_table), default=self.mu0)
+        self.blocking_margin = mu_design * self.cone_capacity_m / (ch.ring_radius_m * self.cot_ring)
+        self.ring_heat_capacity_j_per_k = r.mass_kg * p.thermal.specific_heat_j_per_kgk
+
+
+def check_consistency(p: Any) -> None:
+    """Check the rules that involve more than one field.
+
+    :raises ConfigError: naming the keys and values involved
+    """
+    d = Derived(p)
+    c, s = p.cone, p.sleeve
+    if d.cone_radius_sum_m <= 0.0 or c.mean_radius_m - (c.count - 1) * c.radius_step_m <= 0.0:
+        raise ConfigError(f'model.cone.radius_step_m = {c.radius_step_m} m leaves no radius '
+                          f'for {c.count} cones of mean radius {c.mean_radius_m} m')
+    if c.static_friction_coefficient < c.friction_coefficient:
+        raise ConfigError(f'model.cone.static_friction_coefficient = '
+                          f'{c.static_friction_coefficient} must be >= '
+                          f'model.cone.friction_coefficient = {c.friction_coefficient}')
+    slips = c.friction_table_slip_rad_s
+    if len(slips) != len(c.friction_table_mu) or len(slips) == 1 or \
+            any(b <= a for a, b in zip(slips, slips[1:])):
+        raise ConfigError('model.cone.friction_table_slip_rad_s must rise strictly and have as '
+                          'many (>= 2) entries as model.cone.friction_table_mu, got '
+                          f'{list(slips)} and {list(c.friction_table_mu)}')
+    _require_order('model.ring.axial_gap_m + detent ramp travel', p.ring.axial_gap_m
+                   + d.ramp_travel_m, 'model.sleeve.ring_chamfer_position_m',
+                   s.ring_chamfer_position_m)
+    _require_order('model.sleeve.ring_chamfer_position_m + ring unblocking travel',
+                   d.unblock_end_m, 'model.sleeve.gear_chamfer_position_m',
+                   s.gear_chamfer_position_m)
+    _require_order('model.sleeve.gear_chamfer_position_m + dog chamfer depth',
+                   s.gear_chamfer_position_m + d.dog_pass_m, 'model.sleeve.travel_m', s.travel_m)
+    gain = p.cone.static_friction_coefficient * d.cone_capacity_m * d.boost_tan / \
+        p.chamfer.ring_radius_m
+    if gain >= 0.9:
+        raise ConfigError(f'model.ring.boost_angle_deg = {p.ring.boost_angle_deg} deg makes the '
+                          f'cone self-locking (boost gain {gain:.2f} >= 0.9)')
+    if d.land_half_width_m >= d.tooth_half_width_m:
+        raise ConfigError(f'model.gear.tip_land_deg = {p.gear.tip_land_deg} deg is wider than a '
+                          'dog tooth')
+
+
+def _require_order(lo_name: str, lo: float, hi_name: str, hi: float) -> None:
+    if not lo < hi:
+        raise ConfigError(f'{hi_name} = {hi:.6g} m must exceed {lo_name} = {lo:.6g} m')

@@ -1,0 +1,121 @@
+"""Shift-quality figures (physics.md section 6), gathered while a shift runs."""
+
+from typing import Any, Dict, List, Optional, Tuple
+
+from synchro_ros.model.phases import Phase, SHIFTING
+from synchro_ros.model.state import (E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IMPACT, E_IN, IMP_KNOB,
+                                     IMP_SL, T_RING, W_G, W_O)
+
+REPORT_KEYS = (
+    'completed', 'clash', 'outcome', 'mesh_situation', 'mesh_angle_rad', 'shift_time_s',
+    'sync_time_s', 'delta_omega_at_sync_start_rad_s', 'peak_sleeve_force_n',
+    'peak_knob_force_n', 'second_bump_peak_n', 'second_bump_ratio', 'sleeve_impulse_ns',
+    'knob_impulse_ns', 'cone_friction_work_j', 'specific_friction_work_j_mm2',
+    'peak_friction_power_w', 'mean_friction_power_w', 'ring_temperature_rise_k',
+    'blocking_margin', 'blocking_condition_holds', 'energy_balance_error')
+
+_LOSSES = (E_CONE, E_DRAG, E_FRIC, E_DAMP, E_IMPACT)
+
+
+class ShiftTracker:
+    """Follow one shift from first free fly to its end; build the report."""
+
+    def __init__(self) -> None:
+        self.active = False
+        self.notes: List[Tuple[float, str]] = []
+
+    def start(self, sync: Any) -> None:
+        """Begin a shift at the model's current time and state."""
+        self.active = True
+        self.t0 = sync.t
+        self.y0 = list(sync.y)
+        self.energy0 = sync.energy_j()
+        self.phase_start: Dict[str, float] = {Phase.FIRST_FREE_FLY.public_name: sync.t}
+        self.peak_sleeve = self.peak_knob = self.bump = self.peak_power = 0.0
+        self.temp_max = sync.y[T_RING]
+        self.cone_work_sync = [None, None]
+        self.notes = []
+
+    def on_phase(self, sync: Any) -> None:
+        """Record the start of the phase just entered."""
+        if not self.active:
+            return
+        name = sync.phase.public_name
+        if sync.phase in SHIFTING and not sync.returning:
+            self.phase_start.setdefault(name, sync.t)
+        elif sync.phase in (Phase.ENGAGED, Phase.CLASH):
+            self.phase_start.setdefault(name, sync.t)
+        if sync.phase == Phase.SYNCHRONIZATION:
+            self.cone_work_sync[0] = sync.y[E_CONE]
+        elif sync.phase == Phase.RING_UNBLOCKING or sync.phase == Phase.CLASH:
+            if self.cone_work_sync[0] is not None and self.cone_work_sync[1] is None:
+                self.cone_work_sync[1] = sync.y[E_CONE]
+
+    def note(self, t: float, reason: str) -> None:
+        """Keep a mode change (lock-up, detent release, ...) for the log."""
+        if self.active:
+            self.notes.append((t, reason))
+
+    def update(self, sync: Any, h: float) -> None:
+        """Update peaks from the forces at the end of a substep."""
+        if not self.active:
+            return
+        f = sync.f
+        if sync.phase == Phase.SYNCHRONIZATION:
+            self.peak_sleeve = max(self.peak_sleeve, f['sleeve_force_n'])
+            self.peak_knob = max(self.peak_knob, f['knob_force_n'])
+        elif sync.phase in (Phase.SECOND_BUMP_START, Phase.GEAR_TURNING, Phase.LAST_FREE_FLY):
+            self.bump = max(self.bump, f['gear_tooth_axial_n'])
+        self.peak_power = max(self.peak_power, f['friction_power_w'])
+        self.temp_max = max(self.temp_max, sync.y[T_RING])
+
+    def finish(self, sync: Any, outcome: str) -> Dict[str, Any]:
+        """Close the shift and return its report (keys of interfaces.md)."""
+        self.active = False
+        y, y0, d = sync.y, self.y0, sync.d
+        starts = self.phase_start
+        t_sync = _duration(starts, 'synchronization', 'ring_unblocking')
+        if t_sync is None and outcome == 'clash' and 'synchronization' in starts:
+            t_sync = None
+        cone_work = y[E_CONE] - y0[E_CONE]
+        work_in = y[E_IN] - y0[E_IN]
+        losses = sum(y[i] - y0[i] for i in _LOSSES)
+        residual = work_in - (sync.energy_j() - self.energy0) - losses
+        scale = abs(work_in) + losses
+        sync_work = None
+        if self.cone_work_sync[0] is not None and self.cone_work_sync[1] is not None:
+            sync_work = self.cone_work_sync[1] - self.cone_work_sync[0]
+        report = {
+            'completed': outcome == 'engaged',
+            'clash': outcome == 'clash',
+            'outcome': outcome,
+            'mesh_situation': sync.mesh_situation or 'none',
+            'mesh_angle_rad': sync.mesh_angle_used_rad,
+            'shift_time_s': _duration(starts, 'first_free_fly', 'engaged'),
+            'sync_time_s': t_sync,
+            'delta_omega_at_sync_start_rad_s': sync.delta_omega_sync_start,
+            'peak_sleeve_force_n': self.peak_sleeve,
+            'peak_knob_force_n': self.peak_knob,
+            'second_bump_peak_n': self.bump,
+            'second_bump_ratio': self.bump / self.peak_sleeve if self.peak_sleeve > 0 else None,
+            'sleeve_impulse_ns': y[IMP_SL] - y0[IMP_SL],
+            'knob_impulse_ns': y[IMP_KNOB] - y0[IMP_KNOB],
+            'cone_friction_work_j': cone_work,
+            'specific_friction_work_j_mm2': cone_work / d.cone_area_mm2,
+            'peak_friction_power_w': self.peak_power,
+            'mean_friction_power_w': sync_work / t_sync if sync_work and t_sync else None,
+            'ring_temperature_rise_k': self.temp_max - y0[T_RING],
+            'blocking_margin': d.blocking_margin,
+            'blocking_condition_holds': d.blocking_margin >= 1.0,
+            'energy_balance_error': abs(residual) / scale if scale > 0 else 0.0,
+            'final_delta_omega_rad_s': y[W_G] - y[W_O],
+        }
+        for name, t in starts.items():
+            report[f'phase_start_s.{name}'] = t
+        return report
+
+
+def _duration(starts: Dict[str, float], first: str, last: str) -> Optional[float]:
+    if first in starts and last in starts:
+        return starts[last] - starts[first]
+    return None

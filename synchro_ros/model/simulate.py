@@ -1,0 +1,139 @@
+"""Offline simulation of one shift: force profiles, time series, events and report."""
+
+from dataclasses import dataclass, field
+import math
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+
+from synchro_ros.errors import ConfigError
+from synchro_ros.model.params import SynchroParams
+from synchro_ros.model.phases import Phase
+from synchro_ros.model.state import (Command, FORCE_NAMES, InitialState, PhaseEvent,
+                                     STATE_NAMES)
+from synchro_ros.model.synchronizer import Synchronizer
+
+Profile = Callable[[float, Phase], Command]
+
+
+@dataclass(frozen=True)
+class StepProfile:
+    """Knob force ``force_n`` from t = 0."""
+
+    force_n: float
+
+    def __call__(self, t_s: float, phase: Phase) -> Command:
+        """Return the command at time ``t_s``."""
+        return Command(knob_force_n=self.force_n)
+
+
+@dataclass(frozen=True)
+class RampProfile:
+    """Knob force min(rate * t, force) from t = 0."""
+
+    force_n: float
+    rate_n_per_s: float
+
+    def __call__(self, t_s: float, phase: Phase) -> Command:
+        """Return the command at time ``t_s``."""
+        return Command(knob_force_n=math.copysign(min(abs(self.rate_n_per_s) * t_s,
+                                                      abs(self.force_n)), self.force_n))
+
+
+@dataclass
+class DriverProfile:
+    """Rise to ``force_n`` in ``rise_s``, hold until engaged or clash, release in ``release_s``."""
+
+    force_n: float
+    rise_s: float = 0.05
+    release_s: float = 0.05
+    _end_s: Optional[float] = field(default=None, repr=False)
+
+    def __call__(self, t_s: float, phase: Phase) -> Command:
+        """Return the command at time ``t_s``."""
+        if self._end_s is None and phase in (Phase.ENGAGED, Phase.CLASH):
+            self._end_s = t_s
+        level = min(t_s / self.rise_s, 1.0) if self.rise_s > 0 else 1.0
+        if self._end_s is not None:
+            level = min(level, max(1.0 - (t_s - self._end_s) / self.release_s, 0.0)
+                        if self.release_s > 0 else 0.0)
+        return Command(knob_force_n=self.force_n * level)
+
+
+@dataclass(frozen=True)
+class VelocityProfile:
+    """Commanded sleeve velocity (velocity-driven sleeve), constant from t = 0."""
+
+    velocity_m_s: float
+
+    def __call__(self, t_s: float, phase: Phase) -> Command:
+        """Return the command at time ``t_s``."""
+        return Command(sleeve_velocity_m_s=self.velocity_m_s)
+
+
+def make_profile(name: str, force_n: float, ramp_rate_n_per_s: float = 2000.0) -> Profile:
+    """
+    Build a force profile by its public name.
+
+    :raises ConfigError: for an unknown name
+    """
+    if name == 'step':
+        return StepProfile(force_n)
+    if name == 'ramp':
+        return RampProfile(force_n, ramp_rate_n_per_s)
+    if name == 'driver':
+        return DriverProfile(force_n)
+    raise ConfigError(f'profile {name!r} is not one of [step, ramp, driver]')
+
+
+@dataclass
+class SimulationResult:
+    """Time series (one row per sample), phase events and the shift report."""
+
+    time_s: np.ndarray
+    phase: np.ndarray
+    states: Dict[str, np.ndarray]
+    forces: Dict[str, np.ndarray]
+    events: List[PhaseEvent]
+    report: Optional[dict]
+    status: str
+    message: str
+
+
+def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
+             initial: InitialState = None, mesh_angle_rad: Optional[float] = None,
+             seed: int = 0, duration_s: float = 2.0, sample_s: float = 1e-3,
+             settle_s: float = 0.02, actuation_mode: str = 'force',
+             model: Synchronizer = None) -> SimulationResult:
+    """
+    Run one shift offline until it ends (plus ``settle_s``) or ``duration_s`` passes.
+
+    :param sample_s: output sample period (the model substeps internally)
+    :return: the samples, every phase transition and the report (None if the shift
+        did not end within ``duration_s``)
+    """
+    sync = model or Synchronizer(params, initial, mesh_angle_rad, seed, actuation_mode)
+    n_max = int(math.ceil(duration_s / sample_s))
+    times, phases, rows, frows = [0.0], [int(sync.phase)], [tuple(sync.y)], \
+        [tuple(sync.f[k] for k in FORCE_NAMES)]
+    events: List[PhaseEvent] = []
+    report, end_at = None, None
+    for _ in range(n_max):
+        res = sync.step(sample_s, profile(sync.t, sync.phase))
+        times.append(res.time_s)
+        phases.append(int(res.phase))
+        rows.append(res.state)
+        frows.append(tuple(res.forces[k] for k in FORCE_NAMES))
+        events.extend(res.events)
+        if res.report is not None and report is None:
+            report = res.report
+            end_at = res.time_s + settle_s
+        if res.status != 'running' or (end_at is not None and res.time_s >= end_at):
+            break
+    data = np.array(rows)
+    fdata = np.array(frows)
+    return SimulationResult(
+        np.array(times), np.array(phases),
+        {name: data[:, i] for i, name in enumerate(STATE_NAMES)},
+        {name: fdata[:, i] for i, name in enumerate(FORCE_NAMES)},
+        events, report, sync.status, sync.message)

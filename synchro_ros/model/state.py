@@ -1,0 +1,87 @@
+"""State vector layout, commands and step results of the synchronizer model."""
+
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Tuple
+
+from synchro_ros.model.phases import Phase
+
+# Physical state (physics.md section 1), then the energy ledger and report integrals.
+TH_G, W_G = 0, 1                      # clutch gear angle [rad], speed [rad/s]
+X_SR, PHI_SR, W_SR = 2, 3, 4          # ring axial [m], angle to hub [rad], speed [rad/s]
+X_SL, V_SL = 5, 6                     # sleeve axial position [m], velocity [m/s]
+X_SD, Y_SD = 7, 8                     # detent axial [m], radial compression [m]
+TH_O, W_O = 9, 10                     # output shaft angle [rad], speed [rad/s]
+TH_D, W_D = 11, 12                    # driveline (vehicle side) angle [rad], speed [rad/s]
+T_RING = 13                           # ring temperature [K]
+X_FK, V_FK = 14, 15                   # fork position/velocity (elastic linkage) [m], [m/s]
+X_REF = 16                            # servo reference position (velocity mode) [m]
+E_IN, E_CONE, E_DRAG, E_FRIC, E_DAMP, E_IMPACT = 17, 18, 19, 20, 21, 22  # ledger [J]
+IMP_SL, IMP_KNOB = 23, 24             # integral of sleeve and knob force [N*s]
+N_STATE = 25
+
+STATE_NAMES = ('clutch_gear_angle_rad', 'clutch_gear_speed_rad_s', 'ring_axial_m',
+               'ring_angle_rad', 'ring_speed_rad_s', 'sleeve_position_m',
+               'sleeve_velocity_m_s', 'detent_axial_m', 'detent_radial_m',
+               'output_angle_rad', 'output_speed_rad_s', 'driveline_angle_rad',
+               'driveline_speed_rad_s', 'ring_temperature_k', 'fork_position_m',
+               'fork_velocity_m_s', 'servo_reference_m', 'input_work_j',
+               'cone_friction_work_j', 'drag_loss_j', 'contact_friction_loss_j',
+               'damping_loss_j', 'impact_loss_j', 'sleeve_impulse_ns', 'knob_impulse_ns')
+
+FORCE_NAMES = (
+    'knob_force_n', 'sleeve_force_n', 'cone_axial_n', 'cone_normal_n', 'cone_torque_nm',
+    'cone_friction_tangential_n', 'cone_friction_axial_n', 'gear_tooth_normal_n',
+    'gear_tooth_friction_n', 'gear_tooth_axial_n', 'ring_chamfer_normal_n',
+    'ring_chamfer_friction_n', 'strut_ring_normal_n', 'strut_lug_friction_n',
+    'hub_lug_normal_n', 'hub_boost_force_n', 'detent_axial_n', 'detent_friction_n',
+    'detent_spring_n', 'driveline_torque_nm', 'friction_power_w')
+
+
+@dataclass(frozen=True)
+class Command:
+    """Input for one step: knob force (force mode) or sleeve velocity (velocity mode)."""
+
+    knob_force_n: float = 0.0
+    sleeve_velocity_m_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Speeds at reset (the sleeve starts in neutral, at rest)."""
+
+    input_speed_rad_s: float = 300.0
+    output_speed_rad_s: float = 210.0
+    ring_temperature_k: Optional[float] = None  # None: oil temperature
+
+
+@dataclass(frozen=True)
+class PhaseEvent:
+    """A phase transition located in time."""
+
+    time_s: float
+    from_phase: Phase
+    to_phase: Phase
+    reason: str
+
+
+@dataclass
+class StepResult:
+    """What one call of ``Synchronizer.step`` produced.
+
+    ``status`` is ``running`` or ``failed`` (then ``message`` says why); ``report`` is
+    the shift report when a shift ended inside this step.
+    """
+
+    time_s: float
+    phase: Phase
+    state: Tuple[float, ...]
+    forces: Dict[str, float]
+    events: List[PhaseEvent] = field(default_factory=list)
+    report: Optional[dict] = None
+    status: str = 'running'
+    message: str = ''
+    substeps: int = 0
+
+    def value(self, name: str) -> float:
+        """Return one state variable by its name in ``STATE_NAMES``."""
+        return self.state[STATE_NAMES.index(name)]
