@@ -94,7 +94,7 @@ def test_zero_loss_1khz_three_topics(tmp_path):
     time.sleep(0.5)
     rc, _, err = _finish(rec)
     assert rc == 0, err
-    assert published == {t: 10000 for t in topics}
+    assert published == dict.fromkeys(topics, 10000)
     assert _counts(path) == published
     assert _rosbags_count(path) == 30000
 
@@ -303,7 +303,7 @@ def _publish(args: argparse.Namespace) -> None:
     total = int(round(args.rate * args.duration))
     msg = JointState(name=['clutch_gear', 'synchro_ring', 'sleeve'],
                      position=[0.0, 0.1, 0.2], velocity=[1.0, 2.0, 3.0], effort=[0.0] * 3)
-    sent = {t: 0 for t in args.topics}
+    sent = dict.fromkeys(args.topics, 0)
     t0 = time.monotonic()
 
     def tick() -> None:

@@ -155,7 +155,7 @@ def test_qos_yaml_reads_older_integer_form():
 # -- round trips --------------------------------------------------------------------
 @pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
 def test_round_trip_strict_readers(tmp_path, compression):
-    """rosbags AnyReader (strict) and the mcap_ros2 decoder decode every message."""
+    """Decode every message with rosbags AnyReader (strict) and the mcap_ros2 decoder."""
     path = _write_session(tmp_path, compression)
     with AnyReader([path]) as reader:
         decoded = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()]

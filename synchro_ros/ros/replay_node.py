@@ -64,9 +64,8 @@ def replay_qos(offered_qos_yaml: str) -> QoSProfile:
     except ConfigError:
         offers = []
     reliability, durability, depth = 'reliable', 'volatile', 0
-    if offers and all((o.reliability, o.durability) == (offers[0].reliability,
-                                                         offers[0].durability)
-                      for o in offers):
+    first = (offers[0].reliability, offers[0].durability) if offers else None
+    if offers and all((o.reliability, o.durability) == first for o in offers):
         reliability, durability = offers[0].reliability, offers[0].durability
         depth = max(o.depth for o in offers)
     latched = durability == 'transient_local'
@@ -188,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog='synchro_replay',
         description='Replay an MCAP session onto ROS 2 topics with its recorded timing '
                     'and QoS, or re-simulate it (--resimulate).')
-    parser.add_argument('file', help='MCAP session file (ours or rosbag2\'s)')
+    parser.add_argument('file', help="MCAP session file (ours or rosbag2's)")
     parser.add_argument('--rate', type=float, default=1.0,
                         help='playback speed factor (default: 1.0)')
     parser.add_argument('--loop', action='store_true', help='play again and again')
