@@ -26,6 +26,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # One line per executable that exists; add yours when your code lands.
 CONSOLE_SCRIPTS = [
     'synchro_sim = synchro_ros.cli.sim:main',
+    'synchro_record = synchro_ros.ros.record_node:main',
+    'synchro_replay = synchro_ros.ros.replay_node:main',
+    'synchro_info = synchro_ros.cli.info:main',
 ]
 
 

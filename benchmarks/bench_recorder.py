@@ -1,4 +1,5 @@
-"""Benchmark the session recorder side by side with a bare raw subscriber.
+"""
+Benchmark the session recorder side by side with a bare raw subscriber.
 
 One publisher process sends sensor_msgs/JointState at ``--rate`` Hz on ``--topics``
 topics. At the same time, in separate processes: a bare ``raw=True`` subscriber that
@@ -158,7 +159,7 @@ def _run(args: argparse.Namespace) -> None:
 
 def main() -> None:
     """Parse the role and run it."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('role', nargs='?', default='run', choices=['run', 'publish', 'bare'])
     parser.add_argument('names', nargs='*', help=argparse.SUPPRESS)
     parser.add_argument('--duration', type=float, default=10.0, help='window [s]')

@@ -1,4 +1,5 @@
-"""Record and replay across process boundaries: zero loss, crash safety, timing.
+"""
+Record and replay across process boundaries: zero loss, crash safety, timing.
 
 Every ROS participant runs in its own process (``synchro_record``, ``synchro_replay``
 and the helper roles at the bottom of this file, run as ``python THIS_FILE ROLE``),

@@ -1,4 +1,5 @@
-"""Session files without a ROS graph: schemas, QoS text, round trips, faults, recovery.
+"""
+Session files without a ROS graph: schemas, QoS text, round trips, faults, recovery.
 
 rosbags (strict ``AnyReader``, its own type store and ``hash_rihs01``) and the
 ``mcap_ros2`` decoder are the independent readers; messages are serialized with

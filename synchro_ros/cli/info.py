@@ -1,4 +1,5 @@
-"""Summarise an MCAP session file (``synchro_info``); salvage a killed recording.
+"""
+Summarise an MCAP session file (``synchro_info``); salvage a killed recording.
 
 Works on any rosbag2-compatible MCAP file. For synchro sessions it also lists every
 shift: each message on a topic ending in ``shift_report``
@@ -19,7 +20,8 @@ LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
 
 def shift_reports(summary: session_reader.SessionSummary) -> List[Dict[str, object]]:
-    """Return every recorded shift report of a session, in log-time order.
+    """
+    Return every recorded shift report of a session, in log-time order.
 
     :param summary: the file's summary (gives the topics to read).
     :return: dicts with ``topic``, ``time_s`` (from the session start), ``level``,
@@ -44,7 +46,8 @@ def shift_reports(summary: session_reader.SessionSummary) -> List[Dict[str, obje
 
 
 def summary_dict(summary: session_reader.SessionSummary) -> Dict[str, object]:
-    """Return the JSON form of a summary, with its shift reports.
+    """
+    Return the JSON form of a summary, with its shift reports.
 
     :param summary: the file's summary.
     :return: a JSON-serialisable dict.
@@ -67,7 +70,8 @@ def summary_dict(summary: session_reader.SessionSummary) -> Dict[str, object]:
 
 
 def format_text(info: Dict[str, object]) -> str:
-    """Return the human-readable report of :func:`summary_dict` output.
+    """
+    Return the human-readable report of :func:`summary_dict` output.
 
     :param info: the dict.
     :return: text lines.

@@ -1,4 +1,5 @@
-"""Build MCAP schemas of ROS 2 message types exactly as rosbag2 builds them.
+"""
+Build MCAP schemas of ROS 2 message types exactly as rosbag2 builds them.
 
 rosbag2 (``LocalMessageDefinitionSource``) stores the ``.msg`` text verbatim, then
 for each dependency, depth first and each once, a line of 80 ``=``, a line
@@ -34,7 +35,8 @@ _PRIMITIVES = frozenset((
 
 
 def split_type_name(type_name: str) -> Tuple[str, str, str]:
-    """Split ``pkg/msg/Type`` or ``pkg/Type`` into (package, kind, name).
+    """
+    Split ``pkg/msg/Type`` or ``pkg/Type`` into (package, kind, name).
 
     :param type_name: a ROS 2 interface name.
     :return: (package, kind, name); kind defaults to ``msg``.
@@ -61,7 +63,8 @@ def share_directories() -> List[Path]:
 
 
 def find_interface_file(type_name: str, extension: str) -> Path:
-    """Return the installed interface file of a type.
+    """
+    Return the installed interface file of a type.
 
     :param type_name: ``pkg/msg/Type`` or ``pkg/Type``.
     :param extension: ``msg`` or ``json``.
@@ -86,7 +89,8 @@ def _msg_text(type_name: str) -> str:
 
 
 def msg_dependencies(text: str, package: str) -> List[str]:
-    """Return the non-primitive field types of a ``.msg`` text, sorted, as spelled.
+    """
+    Return the non-primitive field types of a ``.msg`` text, sorted, as spelled.
 
     A type without a package gets ``package`` (the package of the text).
 
@@ -105,7 +109,8 @@ def msg_dependencies(text: str, package: str) -> List[str]:
 
 @functools.lru_cache(maxsize=256)
 def message_definition(type_name: str) -> str:
-    """Return the full ``ros2msg`` schema text of a message type, as rosbag2 writes it.
+    """
+    Return the full ``ros2msg`` schema text of a message type, as rosbag2 writes it.
 
     :param type_name: ``pkg/msg/Type``.
     :return: the text (UTF-8 when stored in MCAP).
@@ -130,7 +135,8 @@ def message_definition(type_name: str) -> str:
 
 @functools.lru_cache(maxsize=256)
 def type_hash(type_name: str) -> str:
-    """Return the RIHS01 type hash of a type from its installed ``.json`` description.
+    """
+    Return the RIHS01 type hash of a type from its installed ``.json`` description.
 
     :param type_name: ``pkg/msg/Type``.
     :return: ``RIHS01_<64 hex digits>``.
@@ -150,7 +156,8 @@ def type_hash(type_name: str) -> str:
 
 
 def normalize_type_name(type_name: str) -> str:
-    """Return ``pkg/msg/Type`` for ``pkg/Type`` or ``pkg/msg/Type``.
+    """
+    Return ``pkg/msg/Type`` for ``pkg/Type`` or ``pkg/msg/Type``.
 
     :param type_name: an interface name.
     :return: the three-part name.

@@ -1,4 +1,5 @@
-"""Channel metadata ``offered_qos_profiles``: the YAML text rosbag2 (Jazzy) writes.
+"""
+Channel metadata ``offered_qos_profiles``: the YAML text rosbag2 (Jazzy) writes.
 
 Jazzy (metadata version 9) writes policy names (``keep_last``, ``reliable``,
 ``transient_local``, ``automatic``) and durations as ``sec``/``nsec``; an infinite
@@ -30,7 +31,8 @@ _FOXY_INFINITE = {(0x7FFFFFFF, 0xFFFFFFFF), (0x7FFFFFFF, 0x7FFFFFFF),
 
 @dataclass(frozen=True)
 class QosProfile:
-    """One offered QoS profile, with policy names as rmw spells them.
+    """
+    One offered QoS profile, with policy names as rmw spells them.
 
     Durations are integer nanoseconds; :data:`DURATION_INFINITE_NS` is infinite.
     """
@@ -52,7 +54,8 @@ def _duration_lines(key: str, duration_ns: int) -> List[str]:
 
 
 def to_yaml(profiles: Sequence[QosProfile]) -> str:
-    """Return the ``offered_qos_profiles`` text of a list of profiles.
+    """
+    Return the ``offered_qos_profiles`` text of a list of profiles.
 
     The layout is yaml-cpp's ``Dump`` of rosbag2's node: block sequence, two-space
     indent, no trailing newline; an empty list is ``[]``.
@@ -102,7 +105,8 @@ def _duration_ns(value: object, key: str) -> int:
 
 
 def from_yaml(text: str) -> List[QosProfile]:
-    """Parse ``offered_qos_profiles`` text written by any rosbag2 version.
+    """
+    Parse ``offered_qos_profiles`` text written by any rosbag2 version.
 
     :param text: the metadata value (may be empty).
     :return: the profiles, possibly empty.

@@ -1,4 +1,5 @@
-"""Read MCAP session files (ours and rosbag2's): summary, messages, recovery.
+"""
+Read MCAP session files (ours and rosbag2's): summary, messages, recovery.
 
 :func:`recover` salvages every complete chunk (and loose record) of a file whose
 writer was killed - no summary, no footer - and writes a complete file from them.
@@ -87,7 +88,8 @@ def _reader(stream, path: Path):
 
 
 def read_summary(path: Path) -> SessionSummary:
-    """Summarise a session file: topics, types, counts, times, compression, metadata.
+    """
+    Summarise a session file: topics, types, counts, times, compression, metadata.
 
     :param path: an MCAP file.
     :return: the summary.
@@ -161,7 +163,8 @@ def _scan_summary(path: Path, header, metadata: Dict[str, Dict[str, str]]) -> Se
 
 def iter_messages(path: Path, topics: Optional[Iterable[str]] = None,
                   start_ns: Optional[int] = None) -> Iterator[RecordedMessage]:
-    """Yield the messages of a session in log-time order.
+    """
+    Yield the messages of a session in log-time order.
 
     :param path: an MCAP file.
     :param topics: only these topics; all if None.
@@ -205,7 +208,8 @@ def _salvage(path: Path) -> Tuple[list, int]:
 
 
 def recover(src: Path, dst: Path) -> RecoveryReport:
-    """Write a complete session file from what a killed recorder left behind.
+    """
+    Write a complete session file from what a killed recorder left behind.
 
     Everything up to the last complete chunk is kept: schemas, channels (with their
     metadata), metadata records and messages. ``dst`` is never overwritten.
@@ -288,7 +292,8 @@ class _Cdr:
 
 
 def decode_diagnostic_status(data: bytes) -> DiagnosticStatusData:
-    """Decode CDR bytes of diagnostic_msgs/msg/DiagnosticStatus without ROS.
+    """
+    Decode CDR bytes of diagnostic_msgs/msg/DiagnosticStatus without ROS.
 
     :param data: the serialized message (with its 4-byte encapsulation header).
     :return: level, name, message, hardware_id and the key-value list.

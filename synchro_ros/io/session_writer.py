@@ -1,4 +1,5 @@
-"""Write rosbag2-compatible MCAP session files, crash-safe on a time budget.
+"""
+Write rosbag2-compatible MCAP session files, crash-safe on a time budget.
 
 The python ``mcap`` writer keeps the open chunk in memory. :class:`SessionWriter`
 closes the chunk and flushes the file (``Writer.flush()``, then ``os.fsync``) as soon
@@ -52,7 +53,8 @@ def session_metadata(model_parameters: Mapping[str, object],
                      initial_state: Mapping[str, object],
                      mesh_angle_seed: object = None,
                      extra: Optional[Mapping[str, object]] = None) -> Dict[str, str]:
-    """Return the ``synchro_ros`` metadata record of a session (string values).
+    """
+    Return the ``synchro_ros`` metadata record of a session (string values).
 
     :param model_parameters: flat ``model.<group>.<name>`` -> value (SI units).
     :param initial_state: e.g. ``initial.input_speed_rad_s`` -> value.
@@ -74,7 +76,8 @@ def session_metadata(model_parameters: Mapping[str, object],
 
 @dataclass(frozen=True)
 class WriterConfig:
-    """Where and how a session is written.
+    """
+    Where and how a session is written.
 
     :param directory: the only directory files are created in (created if missing).
     :param compression: ``zstd``, ``lz4`` or ``none``.
@@ -124,7 +127,8 @@ class TopicInfo:
 
 
 def validate_file_name(name: str) -> str:
-    """Return a session base name without ``.mcap``; reject paths and traversal.
+    """
+    Return a session base name without ``.mcap``; reject paths and traversal.
 
     :param name: a plain file name such as ``run1`` or ``run1.mcap``.
     :return: the base name.
@@ -145,7 +149,8 @@ class SessionWriter:
                  name: Optional[str] = None,
                  clock: Callable[[], float] = time.monotonic,
                  allow_suffix: bool = True) -> None:
-        """Prepare a writer; nothing is created before :meth:`open`.
+        """
+        Prepare a writer; nothing is created before :meth:`open`.
 
         :param config: directory, compression, flush and split policy.
         :param metadata: MCAP metadata records (name -> string map) for every file.
@@ -200,7 +205,8 @@ class SessionWriter:
         return list(self._files)
 
     def open(self) -> Path:
-        """Create the first file and write its header and metadata.
+        """
+        Create the first file and write its header and metadata.
 
         :return: the path of the new file.
         :raises SessionFileError: if the directory or file cannot be created.
@@ -216,7 +222,8 @@ class SessionWriter:
         return self._files[-1]
 
     def finish(self) -> List[Path]:
-        """Close the open chunk, write the summary and close the file (idempotent).
+        """
+        Close the open chunk, write the summary and close the file (idempotent).
 
         :return: every file of the session.
         :raises SessionFileError: if the final write fails (the file stays recoverable).
@@ -235,7 +242,8 @@ class SessionWriter:
     def add_topic(self, topic: str, type_name: str, offered_qos_yaml: str = '[]',
                   type_hash: Optional[str] = None, definition: Optional[str] = None,
                   channel_metadata: Optional[Mapping[str, str]] = None) -> None:
-        """Register a topic (schema once per type, one channel per topic).
+        """
+        Register a topic (schema once per type, one channel per topic).
 
         :param topic: absolute topic name.
         :param type_name: ``pkg/msg/Type``.
@@ -267,7 +275,8 @@ class SessionWriter:
 
     def add_message(self, topic: str, data: bytes, log_time_ns: int,
                     publish_time_ns: Optional[int] = None, sequence: int = 0) -> None:
-        """Append one message (CDR bytes as received) to the session.
+        """
+        Append one message (CDR bytes as received) to the session.
 
         :param topic: a registered topic.
         :param data: the serialized message, unchanged.
@@ -297,7 +306,8 @@ class SessionWriter:
                 self._flush()
 
     def poll(self) -> None:
-        """Flush if the oldest unwritten message is due; call periodically.
+        """
+        Flush if the oldest unwritten message is due; call periodically.
 
         :raises SessionFileError: if writing fails.
         """
@@ -307,7 +317,8 @@ class SessionWriter:
                     self._flush()
 
     def flush(self) -> None:
-        """Close the open chunk and put everything on disk now.
+        """
+        Close the open chunk and put everything on disk now.
 
         :raises SessionFileError: if writing fails.
         """
@@ -412,7 +423,8 @@ class _Guard:
 
 def create_session_file(directory: Path, base: str, taken: List[Path],
                         allow_suffix: bool = True) -> tuple:
-    """Create a new, empty session file inside ``directory`` and open it for writing.
+    """
+    Create a new, empty session file inside ``directory`` and open it for writing.
 
     :param directory: the recording directory (created if missing).
     :param base: validated base name; ``_1``, ``_2`` ... are appended if it exists.

@@ -1,4 +1,5 @@
-"""Record ROS 2 topics to a rosbag2-compatible MCAP session (``synchro_record``).
+"""
+Record ROS 2 topics to a rosbag2-compatible MCAP session (``synchro_record``).
 
 :class:`SessionRecorder` is the reusable part: it subscribes with ``raw=True`` (exact
 CDR bytes), asks for a QoS compatible with every publisher, as rosbag2 does, and
@@ -33,7 +34,8 @@ def _duration_ns(duration: object) -> int:
 
 
 def offered_profile(qos: QoSProfile) -> FileQos:
-    """Return the file-side description of a publisher's offered QoS.
+    """
+    Return the file-side description of a publisher's offered QoS.
 
     :param qos: ``TopicEndpointInfo.qos_profile`` of a publisher.
     :return: the profile as ``offered_qos_profiles`` stores it.
@@ -48,7 +50,8 @@ def offered_profile(qos: QoSProfile) -> FileQos:
 
 
 def request_qos(offers: Sequence[QoSProfile]) -> QoSProfile:
-    """Return a subscription QoS that connects to every offer (rosbag2's rule).
+    """
+    Return a subscription QoS that connects to every offer (rosbag2's rule).
 
     Reliable only if all publishers are reliable; transient local only if all are.
 
@@ -70,7 +73,8 @@ def _is_hidden(topic: str) -> bool:
 
 
 class SessionRecorder:
-    """Record topics of a node's graph into a session file.
+    """
+    Record topics of a node's graph into a session file.
 
     Usage from a node: ``rec = SessionRecorder(node, WriterConfig(directory=...),
     topics=['joint_states', 'phase'], metadata={'synchro_ros': session_metadata(...)})``,
@@ -85,7 +89,8 @@ class SessionRecorder:
                  time_source_ns: Optional[Callable[[], int]] = None,
                  discovery_period_s: float = 0.25,
                  name: Optional[str] = None) -> None:
-        """Prepare a recorder; nothing is subscribed before :meth:`start`.
+        """
+        Prepare a recorder; nothing is subscribed before :meth:`start`.
 
         :param node: the node that owns subscriptions and timers.
         :param config: where and how to write.
@@ -148,7 +153,8 @@ class SessionRecorder:
         return sorted(self._subscriptions)
 
     def start(self):
-        """Create the session file and start subscribing.
+        """
+        Create the session file and start subscribing.
 
         :return: the path of the new file.
         :raises SessionFileError: if the file cannot be created (state ``failed``).
@@ -173,7 +179,8 @@ class SessionRecorder:
         return path
 
     def stop(self) -> List:
-        """Stop subscribing and finish the file (idempotent).
+        """
+        Stop subscribing and finish the file (idempotent).
 
         :return: the files of the session.
         """
@@ -192,7 +199,8 @@ class SessionRecorder:
         return self.files
 
     def diagnostic_status(self, name: str = 'recording') -> DiagnosticStatus:
-        """Return the recording state for ``/diagnostics`` (ERROR when failed).
+        """
+        Return the recording state for ``/diagnostics`` (ERROR when failed).
 
         :param name: the status name.
         :return: a DiagnosticStatus with state, file, message count and error.

@@ -1,4 +1,5 @@
-"""Replay an MCAP session onto ROS 2 topics with its recorded timing (``synchro_replay``).
+"""
+Replay an MCAP session onto ROS 2 topics with its recorded timing (``synchro_replay``).
 
 Messages are published as the recorded CDR bytes (``Publisher.publish(bytes)``), at
 their ``log_time`` spacing divided by ``--rate``, each topic with the QoS its
@@ -33,7 +34,8 @@ _NS = 1_000_000_000
 
 
 def import_message_class(type_name: str) -> type:
-    """Return the Python class of ``pkg/msg/Type`` (or ``pkg/srv/Type_Event``).
+    """
+    Return the Python class of ``pkg/msg/Type`` (or ``pkg/srv/Type_Event``).
 
     :param type_name: a three-part interface name.
     :return: the generated message class.
@@ -50,7 +52,8 @@ def import_message_class(type_name: str) -> type:
 
 
 def replay_qos(offered_qos_yaml: str) -> QoSProfile:
-    """Return the publisher QoS that reproduces the recorded offers.
+    """
+    Return the publisher QoS that reproduces the recorded offers.
 
     Reliability and durability come from the offers when they all agree (else
     reliable, volatile, as rosbag2 falls back); depth is the recorded one, or 1 for
@@ -82,7 +85,8 @@ class SessionPlayer:
     def __init__(self, node: Node, path: Path, topics: Optional[Sequence[str]] = None,
                  rate: float = 1.0, start_offset_s: float = 0.0,
                  clock_hz: float = 0.0) -> None:
-        """Read the file's summary and create one publisher per playable topic.
+        """
+        Read the file's summary and create one publisher per playable topic.
 
         :param node: the node that owns the publishers.
         :param path: the MCAP file.
@@ -128,7 +132,8 @@ class SessionPlayer:
                 msg_class, topic.topic, replay_qos(topic.offered_qos_profiles))
 
     def wait_for_subscribers(self, timeout_s: float, stop: threading.Event) -> bool:
-        """Wait until every publisher with messages has a subscriber, or timeout.
+        """
+        Wait until every publisher with messages has a subscriber, or timeout.
 
         :param timeout_s: the longest wait [s].
         :param stop: set to abandon the wait.
@@ -145,7 +150,8 @@ class SessionPlayer:
         return False
 
     def play_once(self, stop: threading.Event) -> int:
-        """Publish every selected message once, timed by log time.
+        """
+        Publish every selected message once, timed by log time.
 
         :param stop: set to end playback early.
         :return: messages published in this pass.
