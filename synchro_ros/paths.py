@@ -66,12 +66,14 @@ def config_file(name: str) -> pathlib.Path:
 
     :param name: a file name such as ``'passenger_car.yaml'``, or a preset name
         without the ``.yaml`` suffix such as ``'passenger_car'``.
-    :return: the path; it is not checked for existence, callers report a missing
-        file in their own terms.
+    :return: the installed file, else the source tree's if only that exists (a
+        checkout run before reinstalling); callers report a missing file themselves.
     :raises ValueError: if ``name`` is empty or is not a plain file name.
     """
     if not name or pathlib.PurePath(name).name != name or name in ('.', '..'):
         raise ValueError(f'config file name must be a plain file name, got {name!r}')
     if not pathlib.PurePath(name).suffix:
         name += '.yaml'
-    return config_dir() / name
+    path = config_dir() / name
+    source = _source_root() / 'config' / name
+    return source if not path.is_file() and source.is_file() else path

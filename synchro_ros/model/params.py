@@ -180,9 +180,11 @@ class LinkageParams(_Group):
     GROUP = 'linkage'
     ratio: float = _p(6.0, '-', 0.1, 100.0, 'i: F_sleeve = efficiency*ratio*F_knob')
     efficiency: float = _p(0.9, '-', 0.1, 1.0, 'eta')
-    stiffness_n_per_m: float = _p(0.0, 'N/m', 0.0, 1e9, 'fork-sleeve stiffness at the sleeve (0 = rigid)')
-    damping_ns_per_m: float = _p(60.0, 'N*s/m', 0.0, 1e6, 'fork-sleeve damping (elastic linkage)')
-    mass_kg: float = _p(0.4, 'kg', 0.0, 100.0, 'linkage and fork mass reflected to the sleeve')
+    stiffness_n_per_m: float = _p(2.0e5, 'N/m', 0.0, 1e9,
+                                  'linkage stiffness at the sleeve (0 = rigid)')
+    damping_ns_per_m: float = _p(600.0, 'N*s/m', 0.0, 1e6, 'linkage damping at the sleeve')
+    mass_kg: float = _p(6.0, 'kg', 0.0, 1000.0,
+                        'knob, hand, lever and fork mass reflected to the sleeve')
 
 
 @dataclass(frozen=True)
