@@ -44,9 +44,9 @@ def _check_fields(obj: Any, group: str) -> None:
                     and not float(v).is_integer():
                 raise ConfigError(f'{key} = {v!r} must be an integer')
             if not (math.isfinite(v) and meta['min'] <= v <= meta['max']):
-                raise ConfigError(
-                    f'{key} = {v!r} {meta["unit"]} is out of range '
-                    f'[{meta["min"]}, {meta["max"]}]')
+                unit = '' if meta['unit'] == '-' else f' {meta["unit"]}'
+                raise ConfigError(f'{key} = {v!r}{unit} is out of range '
+                                  f'[{meta["min"]}, {meta["max"]}]{unit}')
 
 
 class _Group:

@@ -9,10 +9,12 @@ from synchro_ros.model.state import (E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IMPACT, E
 REPORT_KEYS = (
     'completed', 'clash', 'outcome', 'mesh_situation', 'mesh_angle_rad', 'shift_time_s',
     'sync_time_s', 'delta_omega_at_sync_start_rad_s', 'peak_sleeve_force_n',
-    'peak_knob_force_n', 'second_bump_peak_n', 'second_bump_ratio', 'sleeve_impulse_ns',
-    'knob_impulse_ns', 'cone_friction_work_j', 'specific_friction_work_j_mm2',
+    'peak_knob_force_n', 'sync_force_n', 'second_bump_peak_n', 'second_bump_ratio', 'sleeve_impulse_ns',
+    'knob_impulse_ns', 'cone_friction_work_j', 'sync_friction_work_j',
+    'specific_friction_work_j_mm2',
     'peak_friction_power_w', 'mean_friction_power_w', 'ring_temperature_rise_k',
-    'blocking_margin', 'blocking_condition_holds', 'energy_balance_error')
+    'blocking_margin', 'blocking_condition_holds', 'energy_balance_error',
+    'final_delta_omega_rad_s')
 
 _LOSSES = (E_CONE, E_DRAG, E_FRIC, E_DAMP, E_IMPACT)
 
@@ -33,7 +35,8 @@ class ShiftTracker:
         self.phase_start: Dict[str, float] = {Phase.FIRST_FREE_FLY.public_name: sync.t}
         self.peak_sleeve = self.peak_knob = self.bump = self.peak_power = 0.0
         self.temp_max = sync.y[T_RING]
-        self.cone_work_sync = [None, None]
+        self.sync_marks = None    # (cone work, sleeve impulse) at the start of synchronization
+        self.sync_totals = None   # their increments over the synchronization
         self.notes = []
 
     def on_phase(self, sync: Any) -> None:
@@ -45,11 +48,12 @@ class ShiftTracker:
             self.phase_start.setdefault(name, sync.t)
         elif sync.phase in (Phase.ENGAGED, Phase.CLASH):
             self.phase_start.setdefault(name, sync.t)
-        if sync.phase == Phase.SYNCHRONIZATION:
-            self.cone_work_sync[0] = sync.y[E_CONE]
-        elif sync.phase == Phase.RING_UNBLOCKING or sync.phase == Phase.CLASH:
-            if self.cone_work_sync[0] is not None and self.cone_work_sync[1] is None:
-                self.cone_work_sync[1] = sync.y[E_CONE]
+        if sync.phase == Phase.SYNCHRONIZATION and self.sync_marks is None:
+            self.sync_marks = (sync.y[E_CONE], sync.y[IMP_SL])
+        elif sync.phase in (Phase.RING_UNBLOCKING, Phase.CLASH) and self.sync_marks and \
+                self.sync_totals is None:
+            self.sync_totals = (sync.y[E_CONE] - self.sync_marks[0],
+                                sync.y[IMP_SL] - self.sync_marks[1])
 
     def note(self, t: float, reason: str) -> None:
         """Keep a mode change (lock-up, detent release, ...) for the log."""
@@ -75,16 +79,14 @@ class ShiftTracker:
         y, y0, d = sync.y, self.y0, sync.d
         starts = self.phase_start
         t_sync = _duration(starts, 'synchronization', 'ring_unblocking')
-        if t_sync is None and outcome == 'clash' and 'synchronization' in starts:
-            t_sync = None
         cone_work = y[E_CONE] - y0[E_CONE]
         work_in = y[E_IN] - y0[E_IN]
         losses = sum(y[i] - y0[i] for i in _LOSSES)
         residual = work_in - (sync.energy_j() - self.energy0) - losses
         scale = abs(work_in) + losses
-        sync_work = None
-        if self.cone_work_sync[0] is not None and self.cone_work_sync[1] is not None:
-            sync_work = self.cone_work_sync[1] - self.cone_work_sync[0]
+        sync_work, sync_force = None, None
+        if self.sync_totals is not None and t_sync:
+            sync_work, sync_force = self.sync_totals[0], self.sync_totals[1] / t_sync
         report = {
             'completed': outcome == 'engaged',
             'clash': outcome == 'clash',
@@ -96,11 +98,13 @@ class ShiftTracker:
             'delta_omega_at_sync_start_rad_s': sync.delta_omega_sync_start,
             'peak_sleeve_force_n': self.peak_sleeve,
             'peak_knob_force_n': self.peak_knob,
+            'sync_force_n': sync_force,
             'second_bump_peak_n': self.bump,
-            'second_bump_ratio': self.bump / self.peak_sleeve if self.peak_sleeve > 0 else None,
+            'second_bump_ratio': self.bump / sync_force if sync_force else None,
             'sleeve_impulse_ns': y[IMP_SL] - y0[IMP_SL],
             'knob_impulse_ns': y[IMP_KNOB] - y0[IMP_KNOB],
             'cone_friction_work_j': cone_work,
+            'sync_friction_work_j': sync_work,
             'specific_friction_work_j_mm2': cone_work / d.cone_area_mm2,
             'peak_friction_power_w': self.peak_power,
             'mean_friction_power_w': sync_work / t_sync if sync_work and t_sync else None,

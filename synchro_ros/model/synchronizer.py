@@ -82,10 +82,10 @@ class Synchronizer(Dynamics, Transitions):
         self.returning = self.cone_stuck = self.detent_released = False
         self.ring_mode, self.ring_slip_sign = 'hub', 1.0
         self.slip_sign = 1.0 if y[W_G] >= y[W_O] else -1.0
-        # The oil film drags the ring to the index position of the slip before any shift.
+        # Oil between the cones drags the ring to the index position of the slip before
+        # any shift (the seed's assumption); with no slip it sits centred.
         self.index_sign = self.slip_sign
-        indexed = y[W_G] != y[W_O] and self.p.cone.oil_film_drag_nms > 0.0
-        y[PHI_SR] = self.index_sign * self.d.index_play_rad if indexed else 0.0
+        y[PHI_SR] = self.index_sign * self.d.index_play_rad if y[W_G] != y[W_O] else 0.0
         self.mesh_offset_rad = 0.0
         self.mesh_situation = None
         self.mesh_angle_used_rad = None

@@ -204,7 +204,7 @@ class Transitions:
             self._enter(Phase.SECOND_FREE_FLY, 'ring not indexed: sleeve passes unblocked')
             return
         self._stop_sleeve()
-        self.block_position_m = self.p.sleeve.ring_chamfer_position_m
+        self.block_position_m = self.y[X_SL] = self.p.sleeve.ring_chamfer_position_m
         self.delta_omega_sync_start = self.y[W_G] - self.y[W_O]
         self._enter(Phase.SYNCHRONIZATION, 'sleeve on the ring chamfers')
 
@@ -226,7 +226,12 @@ class Transitions:
         self._enter(Phase.PRESYNC, 'sleeve force gone: sleeve leaves the chamfers')
 
     def _h_ring_aligned(self) -> None:
+        # The aligned ring is held by the sleeve teeth and still stuck on the cone: it
+        # stops the gear's turning relative to the hub (plastic), then the cone unloads
+        # and only drag can re-open a slip (Karnopp test against the residual force).
         self._ring_to_hub(0.0)
+        self._merge_gear_hub()
+        self.cone_stuck = True
         self._release_ring_deflection()
         self._enter(Phase.SECOND_FREE_FLY, 'sleeve past the ring teeth')
 
