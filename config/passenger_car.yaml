@@ -76,8 +76,8 @@ model:
     damping_ns_per_m: 600.0
     mass_kg: 6.0                # knob + hand (~0.17 kg) times ratio^2, plus fork
   actuation:
-    servo_stiffness_n_per_m: 30000.0
-    servo_damping_ns_per_m: 300.0
+    servo_stiffness_n_per_m: 300000.0  # position loop near 100 Hz on the sleeve + fork
+    servo_damping_ns_per_m: 1000.0     # about critically damped
     max_force_n: 800.0
   thermal:
     specific_heat_j_per_kgk: 450.0   # steel ring with friction lining

@@ -58,12 +58,16 @@ class Dynamics:
         dy[IMP_KNOB] = self.knob_force_n
         if self.velocity_mode:
             act = p.actuation
-            dy[X_REF] = self.sleeve_velocity_cmd
             fs = act.servo_stiffness_n_per_m * (y[X_REF] - y[X_SL]) + \
                 act.servo_damping_ns_per_m * (self.sleeve_velocity_cmd - y[V_SL])
+            # Conditional integration (anti-windup): the reference waits while the
+            # actuator is at its force limit in the commanded direction.
+            saturated = abs(fs) >= act.max_force_n and fs * self.sleeve_velocity_cmd > 0.0
+            dy[X_REF] = 0.0 if saturated else self.sleeve_velocity_cmd
             fs = max(-act.max_force_n, min(act.max_force_n, fs))
             self.in_power_at_sleeve = True
-            self.drive_force = fs
+            # Braking to the commanded speed is not a pull-back; a backward command is.
+            self.drive_force = fs if self.sleeve_velocity_cmd < 0.0 else max(fs, 0.0)
         elif d.elastic_linkage:
             lk = p.linkage
             fa = self.drive_force = d.force_gain * self.knob_force_n

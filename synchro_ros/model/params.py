@@ -192,8 +192,8 @@ class ActuationParams(_Group):
     """Velocity-driven sleeve (automated actuator): a position servo with force limit."""
 
     GROUP = 'actuation'
-    servo_stiffness_n_per_m: float = _p(3.0e4, 'N/m', 1.0, 1e8, 'servo position gain')
-    servo_damping_ns_per_m: float = _p(300.0, 'N*s/m', 0.0, 1e6, 'servo velocity gain')
+    servo_stiffness_n_per_m: float = _p(3.0e5, 'N/m', 1.0, 1e8, 'servo position gain')
+    servo_damping_ns_per_m: float = _p(1000.0, 'N*s/m', 0.0, 1e6, 'servo velocity gain')
     max_force_n: float = _p(800.0, 'N', 1.0, 1e5, 'actuator force limit')
 
 

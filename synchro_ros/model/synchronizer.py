@@ -19,7 +19,7 @@ from synchro_ros.model.phases import Phase
 from synchro_ros.model.report import ShiftTracker
 from synchro_ros.model.state import (Command, E_IN, InitialState, N_STATE, PhaseEvent,
                                      PHI_SR, StepResult, T_RING, TH_D, TH_G, TH_O, V_FK, V_SL,
-                                     W_D, W_G, W_O, W_SR, X_FK, X_REF, X_SL, Y_SD)
+                                     W_D, W_G, W_O, W_SR, X_FK, X_SL, Y_SD)
 from synchro_ros.model.transitions import classify_mesh, EVENTS, Transitions, wrap_angle
 from synchro_ros.model import contact
 
@@ -147,12 +147,12 @@ class Synchronizer(Dynamics, Transitions):
         m = d.sleeve_mass_kg
         if self.phase == Phase.FIRST_FREE_FLY and not self.returning:
             m += d.carried_mass_kg
-        ke += 0.5 * m * y[V_SL] ** 2 + 0.5 * p.linkage.mass_kg * y[V_FK] ** 2 * \
-            d.elastic_linkage
+        elastic = d.elastic_linkage and not self.velocity_mode
+        ke += 0.5 * m * y[V_SL] ** 2 + 0.5 * p.linkage.mass_kg * y[V_FK] ** 2 * elastic
         pe = 0.5 * p.driveline.stiffness_nm_per_rad * (y[TH_O] - y[TH_D]) ** 2
         y0 = p.detent.preload_compression_m
         pe += 0.5 * d.detent_nk * ((y0 + y[Y_SD]) ** 2 - y0 ** 2)
-        if d.elastic_linkage:
+        if elastic:
             pe += 0.5 * p.linkage.stiffness_n_per_m * (y[X_FK] - y[X_SL]) ** 2
         if self.ring_deflection_m:
             pe += 0.5 * p.ring.axial_stiffness_n_per_m * self.ring_deflection_m ** 2
@@ -246,9 +246,6 @@ class Synchronizer(Dynamics, Transitions):
             y[E_IN] += 0.5 * p.ring.axial_stiffness_n_per_m * (new + old) * (new - old)
             self.ring_deflection_m = new
             y[X_SL] = self.block_position_m + new
-        if self.velocity_mode:
-            lim = p.actuation.max_force_n / p.actuation.servo_stiffness_n_per_m
-            y[X_REF] = min(max(y[X_REF], y[X_SL] - lim), y[X_SL] + lim)
         self.tracker.update(self, h)
 
     def _eval(self, y: List[float]) -> None:
