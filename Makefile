@@ -27,7 +27,7 @@ PACKAGE_SOURCES := $(shell find synchro_ros config foxglove resource -type f \
 	-not -path '*/__pycache__/*' 2>/dev/null)
 
 # The one line to change when the demo changes.
-DEMO_CMD ?= $(BIN)/synchro_sim --preset passenger_car
+DEMO_CMD ?= $(TEST_ENV) $(BIN)/python -m synchro_ros.ros.demo
 
 .PHONY: all install demo run test lint clean distclean
 

@@ -29,6 +29,8 @@ CONSOLE_SCRIPTS = [
     'synchro_record = synchro_ros.ros.record_node:main',
     'synchro_replay = synchro_ros.ros.replay_node:main',
     'synchro_info = synchro_ros.cli.info:main',
+    'synchro_twin = synchro_ros.ros.twin_node:main',
+    'synchro_shift = synchro_ros.ros.shift_node:main',
 ]
 
 

@@ -1,0 +1,25 @@
+# Node parameters of synchro_twin (ROS params-file layout). Model parameters come from
+# the preset (config/passenger_car.yaml, config/heavy_truck.yaml); any model.<group>.<name>
+# key written here overrides the preset, and --ros-args -p NAME:=VALUE overrides both.
+synchro_twin:
+  ros__parameters:
+    preset: passenger_car
+    publish_rate_hz: 500.0        # joint_states rate; one fixed step per period [Hz]
+    physics:
+      max_step_s: 0.002           # longest model step per call [s]
+    real_time_factor: 1.0         # 1 = wall clock, 0 = as fast as possible
+    clock:
+      publish: false              # true: publish /clock (the twin is the time source)
+    command_timeout_s: 0.5        # a command older than this falls back to zero [s]
+    command:
+      max_knob_force_n: 1000.0    # larger |shift_force| is rejected [N]
+      max_sleeve_velocity_m_s: 1.0  # larger |sleeve_velocity| is rejected [m/s]
+    actuation:
+      mode: force                 # force | velocity
+    mesh_angle_rad: .nan          # NaN = drawn from the seeded generator
+    seed: 0
+    recording:
+      enabled: false
+      directory: .
+      topics: [joint_states, phase, shift_report, shift_force, sleeve_velocity, /diagnostics]
+      compression: zstd

@@ -1,0 +1,287 @@
+"""
+Hold the arithmetic of ``synchro_twin``, free of rclpy.
+
+Real-time scheduling, command filtering, joint mapping and shift-report formatting.
+The scheduler never integrates a wall-clock interval: it tells the node how many
+whole fixed steps of simulated time are due, given the steady clock.
+"""
+
+from collections import deque
+from dataclasses import dataclass
+import math
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+from synchro_ros.model.state import (PHI_SR, TH_D, TH_G, TH_O, V_SL, W_D, W_G, W_O, W_SR,
+                                     X_SL)
+
+JOINT_NAMES = ('clutch_gear', 'synchro_ring', 'sleeve', 'output_shaft', 'driveline')
+
+
+class RealTimeScheduler:
+    """
+    Count the fixed simulation steps due at a steady-clock time.
+
+    Simulated time target = simulated time at the anchor + (wall time - wall anchor)
+    x ``real_time_factor``. Each call of :meth:`due` returns the whole steps that
+    bring the simulation up to the target, at most ``max_steps``; a call with more
+    than one step due is an overrun, steps beyond ``max_steps`` are dropped (the
+    simulation then lags the wall clock, and the anchor moves so it never spirals).
+
+    :param period_s: simulated time per step [s].
+    :param real_time_factor: simulated seconds per wall second (> 0).
+    :param max_catchup_s: most simulated time made up in one call [s].
+    """
+
+    def __init__(self, period_s: float, real_time_factor: float = 1.0,
+                 max_catchup_s: float = 0.1) -> None:
+        if not (period_s > 0.0 and math.isfinite(period_s)):
+            raise ValueError(f'period_s = {period_s!r} must be positive')
+        if not (real_time_factor > 0.0 and math.isfinite(real_time_factor)):
+            raise ValueError(f'real_time_factor = {real_time_factor!r} must be positive')
+        self.period_s = period_s
+        self.real_time_factor = real_time_factor
+        self.max_steps = max(1, int(max_catchup_s * real_time_factor / period_s))
+        self.overruns = 0
+        self.dropped_steps = 0
+        self._wall0: Optional[float] = None
+        self._steps = 0  # steps taken since the anchor
+
+    def start(self, wall_s: float) -> None:
+        """
+        Anchor at wall time ``wall_s`` (start, resume, rate change).
+
+        :param wall_s: steady-clock time [s].
+        """
+        self._wall0 = wall_s
+        self._steps = 0
+
+    @property
+    def started(self) -> bool:
+        """Return True once anchored."""
+        return self._wall0 is not None
+
+    def due(self, wall_s: float) -> int:
+        """
+        Return the steps to take now and account for them as taken.
+
+        :param wall_s: steady-clock time [s].
+        :return: number of fixed steps, 0 when early.
+        """
+        if self._wall0 is None:
+            self.start(wall_s)
+        target = (wall_s - self._wall0) * self.real_time_factor / self.period_s
+        # A tick that fires a hair early must still count; 1e-6 of a step absorbs jitter.
+        n = int(math.floor(target + 1e-6)) - self._steps
+        if n <= 0:
+            return 0
+        if n > 1:
+            self.overruns += 1
+        if n > self.max_steps:
+            self.dropped_steps += n - self.max_steps
+            n = self.max_steps
+            self.start(wall_s)  # give up on the backlog: restart from now
+            self._steps = -n
+        self._steps += n
+        return n
+
+
+class RateMeter:
+    """
+    Measure simulated seconds per wall second over a sliding window.
+
+    :param window_s: wall-time window [s].
+    """
+
+    def __init__(self, window_s: float = 1.0) -> None:
+        self.window_s = window_s
+        self._samples: deque = deque()
+
+    def add(self, wall_s: float, sim_s: float) -> None:
+        """
+        Record simulated time ``sim_s`` reached at wall time ``wall_s``.
+
+        :param wall_s: steady-clock time [s].
+        :param sim_s: simulated time [s].
+        """
+        self._samples.append((wall_s, sim_s))
+        while len(self._samples) > 2 and wall_s - self._samples[1][0] >= self.window_s:
+            self._samples.popleft()
+
+    def factor(self) -> float:
+        """Return the achieved real-time factor, NaN until two samples exist."""
+        if len(self._samples) < 2:
+            return math.nan
+        (w0, s0), (w1, s1) = self._samples[0], self._samples[-1]
+        return (s1 - s0) / (w1 - w0) if w1 > w0 else math.nan
+
+    def reset(self) -> None:
+        """Forget the samples (pause, reset)."""
+        self._samples.clear()
+
+
+@dataclass
+class CommandFilter:
+    """
+    Keep the last valid command; reject non-finite and out-of-range values.
+
+    :param max_knob_force_n: largest accepted abs(knob force) [N].
+    :param max_sleeve_velocity_m_s: largest accepted abs(sleeve velocity) [m/s].
+    :param timeout_s: a command older than this falls back to zero; 0 = never.
+    """
+
+    max_knob_force_n: float = 1000.0
+    max_sleeve_velocity_m_s: float = 1.0
+    timeout_s: float = 0.5
+    received: int = 0
+    rejected: int = 0
+    timeouts: int = 0
+    knob_force_n: float = 0.0
+    sleeve_velocity_m_s: float = 0.0
+    _force_at: Optional[float] = None
+    _velocity_at: Optional[float] = None
+    last_rejection: str = ''
+
+    def offer(self, kind: str, value: float, wall_s: float) -> bool:
+        """
+        Take a command if it is valid.
+
+        :param kind: ``force`` or ``velocity``.
+        :param value: the commanded value [N] or [m/s].
+        :param wall_s: steady-clock time of reception [s].
+        :return: True if accepted; False if rejected (counted, never applied).
+        """
+        self.received += 1
+        limit = self.max_knob_force_n if kind == 'force' else self.max_sleeve_velocity_m_s
+        unit = 'N' if kind == 'force' else 'm/s'
+        if not math.isfinite(value) or abs(value) > limit:
+            self.rejected += 1
+            topic = 'shift_force' if kind == 'force' else 'sleeve_velocity'
+            self.last_rejection = f'{topic} = {value!r} {unit} rejected (limit +-{limit} {unit})'
+            return False
+        if kind == 'force':
+            self.knob_force_n, self._force_at = float(value), wall_s
+        else:
+            self.sleeve_velocity_m_s, self._velocity_at = float(value), wall_s
+        return True
+
+    def current(self, wall_s: float) -> Tuple[float, float]:
+        """
+        Return (knob force, sleeve velocity) at ``wall_s``, zeroing stale commands.
+
+        :param wall_s: steady-clock time [s].
+        :return: the command to apply.
+        """
+        if self.timeout_s > 0.0:
+            if self._force_at is not None and wall_s - self._force_at > self.timeout_s:
+                self.knob_force_n, self._force_at = 0.0, None
+                self.timeouts += 1
+            if self._velocity_at is not None and wall_s - self._velocity_at > self.timeout_s:
+                self.sleeve_velocity_m_s, self._velocity_at = 0.0, None
+                self.timeouts += 1
+        return self.knob_force_n, self.sleeve_velocity_m_s
+
+    def clear(self) -> None:
+        """Drop the held command (at reset)."""
+        self.knob_force_n = self.sleeve_velocity_m_s = 0.0
+        self._force_at = self._velocity_at = None
+
+
+def joint_arrays(state: Sequence[float], forces: Mapping[str, float]
+                 ) -> Tuple[List[float], List[float], List[float]]:
+    """
+    Map a model state to JointState position, velocity and effort (JOINT_NAMES order).
+
+    ``synchro_ring``: position relative to the hub, velocity its absolute speed,
+    effort the cone friction torque acting on it (reaction of the clutch gear's).
+    ``driveline`` and ``output_shaft`` efforts are both the driveline torque.
+
+    :param state: the model state (STATE_NAMES order).
+    :param forces: the model forces (FORCE_NAMES keys).
+    :return: positions, velocities, efforts.
+    """
+    cone = forces['cone_torque_nm']
+    drive = forces['driveline_torque_nm']
+    position = [state[TH_G], state[PHI_SR], state[X_SL], state[TH_O], state[TH_D]]
+    velocity = [state[W_G], state[W_SR], state[V_SL], state[W_O], state[W_D]]
+    effort = [cone, -cone, forces['sleeve_force_n'], drive, drive]
+    return position, velocity, effort
+
+
+REPORT_LEVELS = {'engaged': 'OK', 'aborted': 'WARN', 'clash': 'ERROR'}
+
+
+def format_value(value: Any) -> str:
+    """
+    Return a report value as KeyValue text.
+
+    :param value: a bool, number, string or None.
+    :return: ``true``/``false``, ``repr`` of floats (full precision), ``''`` for None.
+    """
+    if value is None:
+        return ''
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def parse_value(text: str) -> Any:
+    """
+    Invert :func:`format_value`.
+
+    :param text: KeyValue text.
+    :return: bool, int, float, None (empty) or the string.
+    """
+    if text == '':
+        return None
+    if text in ('true', 'false'):
+        return text == 'true'
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def report_items(report: Mapping[str, Any]) -> List[Tuple[str, str]]:
+    """
+    Return the report as (key, text) pairs, report keys first in their order.
+
+    :param report: a shift report of the model.
+    :return: one pair per key.
+    """
+    return [(key, format_value(value)) for key, value in report.items()]
+
+
+def report_summary(report: Mapping[str, Any]) -> str:
+    """
+    Return a one-line summary of a shift report.
+
+    :param report: a shift report of the model.
+    :return: e.g. ``engaged in 0.132 s (sync 0.099 s, peak sleeve force 762 N)``.
+    """
+    outcome = report.get('outcome', 'unknown')
+
+    def num(key: str, fmt: str) -> str:
+        value = report.get(key)
+        return format(value, fmt) if isinstance(value, (int, float)) else '-'
+
+    if outcome == 'engaged':
+        return (f'engaged in {num("shift_time_s", ".3f")} s (sync {num("sync_time_s", ".3f")}'
+                f' s, peak sleeve force {num("peak_sleeve_force_n", ".0f")} N)')
+    if outcome == 'clash':
+        return (f'clash ({report.get("mesh_situation", "none")}, delta omega at sync start '
+                f'{num("delta_omega_at_sync_start_rad_s", ".1f")} rad/s)')
+    return f'{outcome}: shift ended before engagement'
+
+
+def parse_report(values: Sequence[Tuple[str, str]]) -> Dict[str, Any]:
+    """
+    Return a shift report from its (key, text) pairs.
+
+    :param values: KeyValue pairs of a ``shift_report`` message.
+    :return: key -> parsed value.
+    """
+    return {key: parse_value(text) for key, text in values}

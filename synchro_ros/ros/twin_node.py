@@ -1,0 +1,386 @@
+"""
+``synchro_twin``: the synchronizer model stepped in real time on the ROS graph.
+
+A steady-clock timer fires every publish period; each tick advances the model by the
+whole publish periods of simulated time that are due (simulated time target = wall
+time elapsed x ``real_time_factor``), catching up when a tick was late and counting
+overruns. The wall-clock interval itself is never integrated. Topics, QoS, services
+and parameters: docs/interfaces.md.
+"""
+
+import math
+import signal
+import sys
+import threading
+import time
+from typing import Any, List, Optional, Sequence
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+from std_srvs.srv import SetBool, Trigger
+from synchro_ros.errors import ConfigError, SynchroError
+from synchro_ros.model import Command, Phase, Synchronizer
+from synchro_ros.ros import twin_core as core
+from synchro_ros.ros import twin_params as tp
+from synchro_ros.ros.twin_params_ros import declare_all
+from synchro_ros.ros.twin_recording import TwinRecording
+
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+JOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.BEST_EFFORT)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT)
+FAST_TICK_S = 0.001     # real_time_factor 0: timer period ...
+FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick
+REPORT_LEVEL = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+                'ERROR': DiagnosticStatus.ERROR}
+USAGE = ('usage: synchro_twin [--help] [--ros-args -p NAME:=VALUE ... '
+         '-r __ns:=/NAMESPACE --params-file FILE]\n'
+         'The synchronizer digital twin. Parameters and topics: README.md, '
+         'docs/interfaces.md.')
+
+
+def _stamp(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class TwinNode(Node):
+    """
+    The digital-twin node: steps the model, takes commands, publishes what it does.
+
+    :param kwargs: passed to :class:`rclpy.node.Node` (context, parameter_overrides).
+    :raises ConfigError: for an invalid parameter (naming it, its range and value).
+    """
+
+    def __init__(self, node_name: str = 'synchro_twin', **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.values = declare_all(self)
+        preset = self.values.pop('_preset')
+        self.params_file = self.values.pop('_params_file')
+        self.model_params, self.initial = tp.build_model(self.values)
+        self.sync = self._new_model()
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.commands = core.CommandFilter()
+        self._apply_command_limits()
+        self.sim_ns = time.time_ns()  # simulated time starts at the wall time of start
+        self.paused = False
+        self.pending_reset = False
+        self.shifts = 0
+        self.last_report_summary = ''
+        self.meter = core.RateMeter(1.0)
+        self._last_dropped = 0
+        self._make_endpoints()
+        self._timer = None
+        self._schedule()
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=self.steady)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self.recording = TwinRecording(self, lambda: self.sim_ns)
+        self._publish_phase(self.sync.phase)
+        self.get_logger().info(
+            f'{preset.name} twin at {self.values["publish_rate_hz"]:g} Hz, real-time factor '
+            f'{self.values["real_time_factor"]:g}, actuation {self.values["actuation.mode"]}'
+            + (f', params file {self.params_file}' if self.params_file else ''))
+        if self.values['recording.enabled']:
+            self.recording.start()
+
+    # -- construction ----------------------------------------------------------
+    def _new_model(self) -> Synchronizer:
+        mesh = self.values['mesh_angle_rad']
+        try:
+            return Synchronizer(self.model_params, self.initial,
+                                None if math.isnan(mesh) else mesh, self.values['seed'],
+                                self.values['actuation.mode'])
+        except ConfigError as err:
+            raise ConfigError(f'parameter {err}') from None
+
+    def _make_endpoints(self) -> None:
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', JOINT_QOS)
+        self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
+        self.pub_report = self.create_publisher(DiagnosticStatus, 'shift_report', LATCHED)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS) \
+            if self.values['clock.publish'] else None
+        self.create_subscription(Float64, 'shift_force', self._on_force, COMMAND_QOS)
+        self.create_subscription(Float64, 'sleeve_velocity', self._on_velocity, COMMAND_QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/pause', self._on_pause)
+        self.joint_msg = JointState(name=list(core.JOINT_NAMES))
+
+    def _apply_command_limits(self) -> None:
+        self.commands.max_knob_force_n = self.values['command.max_knob_force_n']
+        self.commands.max_sleeve_velocity_m_s = self.values['command.max_sleeve_velocity_m_s']
+        self.commands.timeout_s = self.values['command_timeout_s']
+
+    def _schedule(self) -> None:
+        """(Re)create the stepping timer and scheduler from the current rates."""
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        period = 1.0 / self.values['publish_rate_hz']
+        self.substeps = max(1, math.ceil(period / self.values['physics.max_step_s'] - 1e-9))
+        self.period_ns = round(period * 1e9)
+        rtf = self.values['real_time_factor']
+        self.scheduler = core.RealTimeScheduler(period, rtf) if rtf > 0 else None
+        self.meter.reset()
+        self._timer = self.create_timer(period if rtf > 0 else FAST_TICK_S, self._on_tick,
+                                        clock=self.steady)
+
+    # -- commands ---------------------------------------------------------------
+    def _now_s(self) -> float:
+        return self.steady.now().nanoseconds * 1e-9
+
+    def _on_force(self, msg: Float64) -> None:
+        self._offer('force', msg.data)
+
+    def _on_velocity(self, msg: Float64) -> None:
+        self._offer('velocity', msg.data)
+
+    def _offer(self, kind: str, value: float) -> None:
+        if not self.commands.offer(kind, value, self._now_s()):
+            self.get_logger().warning(f'{self.commands.last_rejection} '
+                                      f'({self.commands.rejected} rejected so far)',
+                                      throttle_duration_sec=1.0)
+
+    # -- stepping ---------------------------------------------------------------
+    def _on_tick(self) -> None:
+        now = self._now_s()
+        if self.paused or self.sync.status != 'running':
+            self._publish_clock()
+            return
+        force, velocity = self.commands.current(now)
+        command = Command(knob_force_n=force, sleeve_velocity_m_s=velocity)
+        if self.scheduler is None:
+            deadline = now + FAST_BUDGET_S
+            while self.sync.status == 'running' and self._now_s() < deadline:
+                self._advance(command)
+        else:
+            for _ in range(self.scheduler.due(now)):
+                if self.sync.status != 'running':
+                    break
+                self._advance(command)
+            dropped = self.scheduler.dropped_steps
+            if dropped > self._last_dropped:
+                self.get_logger().warning(
+                    f'stepping fell behind the wall clock: {dropped} steps dropped so far',
+                    throttle_duration_sec=5.0)
+                self._last_dropped = dropped
+        self.meter.add(now, self.sim_ns * 1e-9)
+        self._publish_clock()
+
+    def _advance(self, command: Command) -> None:
+        """Step the model by one publish period and publish the result."""
+        dt = self.period_ns * 1e-9 / self.substeps
+        for _ in range(self.substeps):
+            result = self.sync.step(dt, command)
+            for event in result.events:
+                self.get_logger().debug(
+                    f'{event.time_s:.6f} s: {event.from_phase.public_name} -> '
+                    f'{event.to_phase.public_name} ({event.reason})')
+                self._publish_phase(event.to_phase)
+            if result.report is not None:
+                self._publish_report(result.report)
+            if result.status != 'running':
+                self.get_logger().error(f'model failed: {result.message}; call ~/reset')
+                break
+        self.sim_ns += self.period_ns
+        msg = self.joint_msg
+        msg.header.stamp = _stamp(self.sim_ns)
+        msg.position, msg.velocity, msg.effort = core.joint_arrays(result.state, result.forces)
+        self.pub_joints.publish(msg)
+
+    def _publish_clock(self) -> None:
+        if self.pub_clock is not None:
+            self.pub_clock.publish(ClockMsg(clock=_stamp(self.sim_ns)))
+
+    def _publish_phase(self, phase: Phase) -> None:
+        self.pub_phase.publish(String(data=phase.public_name))
+
+    def _publish_report(self, report: dict) -> None:
+        outcome = report.get('outcome', '')
+        self.shifts += 1
+        summary = core.report_summary(report)
+        self.last_report_summary = summary
+        level = REPORT_LEVEL[core.REPORT_LEVELS.get(outcome, 'WARN')]
+        values = [KeyValue(key=k, value=v) for k, v in core.report_items(report)]
+        self.pub_report.publish(DiagnosticStatus(
+            level=level, name=f'{self.get_fully_qualified_name()}/shift', message=summary,
+            hardware_id=self.get_fully_qualified_name(), values=values))
+        self.get_logger().info(f'shift {self.shifts}: {summary}')
+
+    # -- services ---------------------------------------------------------------
+    def reset(self) -> str:
+        """
+        Return to neutral with the configured initial speeds and model parameters.
+
+        :return: a one-line description of the new state.
+        :raises ConfigError: if the parameters in force cannot build a model.
+        """
+        self.model_params, self.initial = tp.build_model(self.values)
+        self.sync = self._new_model()
+        self.commands.clear()
+        self.pending_reset = False
+        self._publish_phase(self.sync.phase)
+        return (f'reset to neutral: input {self.initial.input_speed_rad_s:g} rad/s, output '
+                f'{self.initial.output_speed_rad_s:g} rad/s')
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        try:
+            response.message = self.reset()
+            response.success = True
+            self.get_logger().info(response.message)
+        except SynchroError as err:
+            response.success, response.message = False, str(err)
+        return response
+
+    def _on_pause(self, request: SetBool.Request, response: SetBool.Response
+                  ) -> SetBool.Response:
+        if self.paused and not request.data and self.scheduler is not None:
+            self.scheduler.start(self._now_s())  # no catch-up for the paused time
+        self.paused = bool(request.data)
+        self.meter.reset()
+        response.success = True
+        response.message = f'{"paused" if self.paused else "running"} at simulated ' \
+                           f't = {self.sync.t:.6f} s'
+        return response
+
+    # -- parameters ---------------------------------------------------------------
+    def _on_set_parameters(self, params: List[rclpy.parameter.Parameter]) -> SetParametersResult:
+        candidate = dict(self.values)
+        for p in params:
+            if p.name in tp.NODE_PARAM_BY_NAME:
+                reason = tp.check_node_value(p.name, p.value)
+                if reason:
+                    return SetParametersResult(successful=False, reason=reason)
+            if p.name in candidate:
+                candidate[p.name] = p.value
+        if any(p.name in tp.MODEL_SPECS or p.name.startswith(('initial.', 'mesh_', 'seed',
+                                                              'actuation.'))
+               for p in params):
+            try:
+                model_params, initial = tp.build_model(candidate)
+                mesh = candidate['mesh_angle_rad']
+                Synchronizer(model_params, initial, None if math.isnan(mesh) else mesh,
+                             candidate['seed'], candidate['actuation.mode'])
+            except ConfigError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: List[rclpy.parameter.Parameter]) -> None:
+        names = set()
+        for p in params:
+            if p.name in self.values:
+                self.values[p.name] = p.value
+                names.add(p.name)
+        if names & {'publish_rate_hz', 'physics.max_step_s', 'real_time_factor'}:
+            self._schedule()
+        if names & {'command_timeout_s', 'command.max_knob_force_n',
+                    'command.max_sleeve_velocity_m_s'}:
+            self._apply_command_limits()
+        reset_names = {n for n in names if n in tp.MODEL_SPECS or
+                       tp.NODE_PARAM_BY_NAME.get(n, tp.NODE_PARAMS[0]).applies == tp.RESET}
+        if reset_names:
+            self.pending_reset = True
+            self.get_logger().info(f'{", ".join(sorted(reset_names))} changed; applies at '
+                                   'the next ~/reset')
+
+    # -- diagnostics ------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        fqn = self.get_fully_qualified_name()
+        rtf = self.meter.factor()
+        target = self.values['real_time_factor']
+        sched = self.scheduler
+        level, message = DiagnosticStatus.OK, self.sync.phase.public_name
+        if self.sync.status != 'running':
+            level, message = DiagnosticStatus.ERROR, f'model failed: {self.sync.message}'
+        elif self.paused:
+            message += ' (paused)'
+        elif target > 0 and math.isfinite(rtf) and abs(rtf / target - 1.0) > 0.05:
+            level, message = DiagnosticStatus.WARN, f'{message}; behind real time ({rtf:.3f})'
+        values = {
+            'phase': self.sync.phase.public_name,
+            'model_time_s': f'{self.sync.t:.6f}',
+            'sim_time_s': f'{self.sim_ns * 1e-9:.6f}',
+            'real_time_factor': f'{target:g}',
+            'real_time_factor_achieved': f'{rtf:.4f}',
+            'step_overruns': str(sched.overruns if sched else 0),
+            'dropped_steps': str(sched.dropped_steps if sched else 0),
+            'commands_received': str(self.commands.received),
+            'commands_rejected': str(self.commands.rejected),
+            'command_timeouts': str(self.commands.timeouts),
+            'knob_force_n': repr(self.commands.knob_force_n),
+            'sleeve_velocity_m_s': repr(self.commands.sleeve_velocity_m_s),
+            'paused': 'true' if self.paused else 'false',
+            'shifts': str(self.shifts),
+            'last_shift': self.last_report_summary,
+            'pending_reset': 'true' if self.pending_reset else 'false',
+            'recording': self.recording.state,
+        }
+        twin = DiagnosticStatus(level=level, name=fqn, message=message, hardware_id=fqn,
+                                values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        recording = self.recording.diagnostic_status(f'{fqn}/recording')
+        array = DiagnosticArray(status=[twin, recording])
+        array.header.stamp = _stamp(self.sim_ns)
+        self.pub_diag.publish(array)
+
+    def close(self) -> None:
+        """Stop recording (finish the file); call before destroying the node."""
+        self.recording.stop()
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run ``synchro_twin`` until SIGINT or SIGTERM; exit 2 for an invalid parameter."""
+    argv = list(sys.argv if argv is None else ['synchro_twin', *argv])
+    extra = remove_ros_args(argv)[1:]
+    if extra in (['-h'], ['--help']):
+        print(USAGE)
+        return 0
+    if extra:
+        print(f'synchro_twin: unknown argument(s) {" ".join(extra)} (parameters go after '
+              '--ros-args: -p NAME:=VALUE)', file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: B902 - rcl reports bad --ros-args as RCLError
+        print(f'synchro_twin: bad ROS arguments: {str(err).splitlines()[0]}', file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        node = TwinNode()
+    except SynchroError as err:
+        print(f'synchro_twin: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        node.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,250 @@
+"""
+Parameter table of ``synchro_twin`` and its validation, free of rclpy.
+
+The node declares every entry of :data:`NODE_PARAMS` plus every model parameter of
+:func:`synchro_ros.model.param_specs`. Defaults are layered: built-in (or the preset,
+for ``model.*`` and ``initial.*``), then the params file (``config/synchro_twin.yaml``
+in the ROS ``synchro_twin: ros__parameters:`` layout), then ``--ros-args`` overrides,
+which rclpy applies on top of the declared defaults.
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+from typing import Any, Dict, Iterable, Mapping, Optional, Tuple
+
+from synchro_ros.errors import ConfigError
+from synchro_ros.model import InitialState, param_specs, ParamSpec, SynchroParams
+import yaml
+
+# When a change made at run time takes effect.
+NOW, RESET, START = 'now', 'at the next reset', 'at start only'
+
+
+@dataclass(frozen=True)
+class NodeParam:
+    """
+    One node (non-model) parameter.
+
+    :param name: the ROS parameter name.
+    :param default: built-in default; its Python type is the parameter type.
+    :param unit: SI unit or ``-``.
+    :param lo: inclusive minimum (numbers), None for none.
+    :param hi: inclusive maximum (numbers), None for none.
+    :param description: one line for the ParameterDescriptor.
+    :param choices: allowed strings, empty for any.
+    :param applies: :data:`NOW`, :data:`RESET` or :data:`START` (read-only at run time).
+    """
+
+    name: str
+    default: Any
+    unit: str
+    lo: Optional[float]
+    hi: Optional[float]
+    description: str
+    choices: Tuple[str, ...] = ()
+    applies: str = NOW
+
+
+DEFAULT_RECORDED_TOPICS = ('joint_states', 'phase', 'shift_report', 'shift_force',
+                           'sleeve_velocity', '/diagnostics')
+
+NODE_PARAMS: Tuple[NodeParam, ...] = (
+    NodeParam('params_file', '', '-', None, None,
+              'node parameter YAML (empty: the installed config/synchro_twin.yaml)',
+              applies=START),
+    NodeParam('preset', 'passenger_car', '-', None, None,
+              'model preset: passenger_car, heavy_truck or a path to a model YAML',
+              applies=START),
+    NodeParam('initial.input_speed_rad_s', 300.0, 'rad/s', -2000.0, 2000.0,
+              'clutch gear speed at reset', applies=RESET),
+    NodeParam('initial.output_speed_rad_s', 210.0, 'rad/s', -2000.0, 2000.0,
+              'output shaft speed at reset', applies=RESET),
+    NodeParam('publish_rate_hz', 500.0, 'Hz', 1.0, 2000.0,
+              'joint_states rate and stepping period (simulation time)'),
+    NodeParam('physics.max_step_s', 0.002, 's', 1e-5, 0.1,
+              'longest model step: a publish period is split into equal steps no longer '
+              'than this'),
+    NodeParam('real_time_factor', 1.0, '-', 0.0, 100.0,
+              'simulation seconds per wall second; 0 = as fast as possible'),
+    NodeParam('clock.publish', False, '-', None, None,
+              'publish /clock (the twin becomes the time source)', applies=START),
+    NodeParam('command_timeout_s', 0.5, 's', 0.0, 3600.0,
+              'command falls back to zero when none arrived for this long; 0 = never'),
+    NodeParam('command.max_knob_force_n', 1000.0, 'N', 1.0, 1e5,
+              'shift_force commands beyond +-this are rejected'),
+    NodeParam('command.max_sleeve_velocity_m_s', 1.0, 'm/s', 1e-3, 100.0,
+              'sleeve_velocity commands beyond +-this are rejected'),
+    NodeParam('actuation.mode', 'force', '-', None, None,
+              'force: knob force through the linkage; velocity: sleeve velocity servo',
+              ('force', 'velocity'), RESET),
+    NodeParam('mesh_angle_rad', math.nan, 'rad', None, None,
+              'sleeve-to-gap angle at the second bump in [0, 2*pi/N); NaN = random',
+              applies=RESET),
+    NodeParam('seed', 0, '-', 0, 2 ** 31 - 1, 'seed of the mesh-angle generator',
+              applies=RESET),
+    NodeParam('recording.enabled', False, '-', None, None,
+              'record the session from start (also ~/start_recording)', applies=START),
+    NodeParam('recording.directory', '.', '-', None, None,
+              'the only directory session files are created in'),
+    NodeParam('recording.topics', list(DEFAULT_RECORDED_TOPICS), '-', None, None,
+              'topics recorded (relative names resolve in the namespace)'),
+    NodeParam('recording.compression', 'zstd', '-', None, None,
+              'chunk compression of session files', ('zstd', 'lz4', 'none')),
+)
+
+NODE_PARAM_BY_NAME: Dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
+MODEL_SPECS: Dict[str, ParamSpec] = {s.key: s for s in param_specs()}
+
+
+def _unit(unit: str) -> str:
+    return '' if unit == '-' else f' {unit}'
+
+
+def describe(name: str) -> str:
+    """
+    Return ``name``'s description with its unit and range, for a ParameterDescriptor.
+
+    :param name: a node or model parameter name.
+    :return: one line of text.
+    """
+    if name in MODEL_SPECS:
+        s = MODEL_SPECS[name]
+        extra = range_text(name)
+        return f'{s.description} ({extra}; applies {RESET})'
+    p = NODE_PARAM_BY_NAME[name]
+    extra = range_text(name) if p.choices or p.lo is not None else p.unit
+    return f'{p.description} ({extra}; applies {p.applies})'
+
+
+def range_text(name: str) -> str:
+    """
+    Return the allowed values of ``name`` as text, e.g. ``[1.0, 2000.0] Hz``.
+
+    :param name: a node or model parameter name.
+    :return: range or choices; ``any`` when unconstrained.
+    """
+    if name in MODEL_SPECS:
+        s = MODEL_SPECS[name]
+        return f'one of {list(s.choices)}' if s.choices else \
+            f'[{s.min}, {s.max}]{_unit(s.unit)}'
+    p = NODE_PARAM_BY_NAME.get(name)
+    if p is None:
+        return 'any'
+    if p.choices:
+        return f'one of {list(p.choices)}'
+    if p.lo is not None:
+        return f'[{p.lo}, {p.hi}]{_unit(p.unit)}'
+    return 'any'
+
+
+def check_node_value(name: str, value: Any) -> Optional[str]:
+    """
+    Check one node parameter value.
+
+    :param name: a name in :data:`NODE_PARAMS`.
+    :param value: the proposed value (already of the declared ROS type).
+    :return: None if valid, else a reason naming parameter, range and value.
+    """
+    p = NODE_PARAM_BY_NAME[name]
+    if p.choices and value not in p.choices:
+        return f'{name} = {value!r} is not one of {list(p.choices)}'
+    if p.lo is not None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not math.isfinite(value) or not p.lo <= value <= p.hi:
+            return f'{name} = {value!r} is out of range [{p.lo}, {p.hi}]{_unit(p.unit)}'
+    if name == 'recording.topics' and not all(isinstance(t, str) and t for t in value):
+        return f'{name} = {value!r} must be a list of topic names'
+    return None
+
+
+def model_mapping(values: Mapping[str, Any]) -> Dict[str, Any]:
+    """
+    Convert ROS parameter values of ``model.*`` keys into model values.
+
+    :param values: parameter name -> value (ROS types: arrays as lists, unset as None).
+    :return: the ``model.*`` entries with arrays as tuples and unset arrays empty.
+    """
+    out = {}
+    for key, value in values.items():
+        if key not in MODEL_SPECS:
+            continue
+        if isinstance(MODEL_SPECS[key].default, tuple):
+            value = tuple(value) if value is not None else ()
+        out[key] = value
+    return out
+
+
+def build_model(values: Mapping[str, Any]) -> Tuple[SynchroParams, InitialState]:
+    """
+    Build and validate model parameters and initial speeds from parameter values.
+
+    :param values: parameter name -> value, containing every ``model.*`` key.
+    :return: the model parameters and the initial state.
+    :raises ConfigError: naming the first invalid parameter, its range and value.
+    """
+    params = SynchroParams.from_mapping(model_mapping(values))
+    initial = InitialState(float(values['initial.input_speed_rad_s']),
+                           float(values['initial.output_speed_rad_s']))
+    return params, initial
+
+
+def load_params_file(path: Path, node_names: Iterable[str] = ('synchro_twin',)) -> Dict[str, Any]:
+    """
+    Read a ROS parameter YAML file and return this node's parameters, flattened.
+
+    :param path: the YAML file (``<node>: ros__parameters: {...}``).
+    :param node_names: the section names that apply (node name, ``/ns/name``, ``/**``).
+    :return: parameter name -> value; nested mappings become dotted names.
+    :raises ConfigError: for an unreadable or malformed file, or unknown parameters.
+    """
+    try:
+        doc = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError(f'cannot read params file {str(path)!r}: {err}') from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f'params file {str(path)!r} is not a mapping')
+    out: Dict[str, Any] = {}
+    names = set(node_names) | {'/**'}
+    for section, body in doc.items():
+        if section not in names and section.lstrip('/') not in names:
+            continue
+        if not isinstance(body, dict) or not isinstance(body.get('ros__parameters'), dict):
+            raise ConfigError(f'params file {str(path)!r}: section {section!r} has no '
+                              'ros__parameters mapping')
+        out.update(_flatten(body['ros__parameters']))
+    unknown = sorted(k for k in out if k not in NODE_PARAM_BY_NAME and k not in MODEL_SPECS
+                     and k != 'use_sim_time')
+    if unknown:
+        raise ConfigError(f'params file {str(path)!r}: unknown parameter(s) ' + ', '.join(unknown))
+    return out
+
+
+def coerce(name: str, value: Any) -> Any:
+    """
+    Convert a YAML or command-line value to the declared type of ``name``.
+
+    Integers become floats for float parameters (``publish_rate_hz:=1000`` works).
+
+    :param name: a node or model parameter name.
+    :param value: the value as written.
+    :return: the value with the declared type, or unchanged if it cannot be converted.
+    """
+    default = MODEL_SPECS[name].default if name in MODEL_SPECS else \
+        NODE_PARAM_BY_NAME[name].default if name in NODE_PARAM_BY_NAME else None
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(default, tuple) and isinstance(value, (list, tuple)):
+        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                for v in value]
+    return value
+
+
+def _flatten(mapping: Mapping[str, Any], prefix: str = '') -> Dict[str, Any]:
+    out: Dict[str, Any] = {}
+    for key, value in mapping.items():
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            out[f'{prefix}{key}'] = value
+    return out

@@ -1,0 +1,120 @@
+"""
+Record sessions inside ``synchro_twin``.
+
+The ``recording.*`` parameters and the ``~/start_recording`` / ``~/stop_recording``
+services around :class:`~synchro_ros.ros.record_node.SessionRecorder`.
+
+A recording error never stops the twin: it shows as ERROR in ``/diagnostics`` and in
+the service response.
+"""
+
+import math
+from typing import Any, Callable, Optional
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from std_srvs.srv import Trigger
+from synchro_ros.errors import SynchroError
+from synchro_ros.io.session_writer import session_metadata, WriterConfig
+from synchro_ros.ros.record_node import SessionRecorder
+
+
+class TwinRecording:
+    """
+    Record the twin's session into ``recording.directory``.
+
+    :param node: the twin node (``values``, ``model_params``, ``initial``, ``sync``).
+    :param sim_time_ns: source of the log time: the twin's simulation time [ns].
+    """
+
+    def __init__(self, node: Any, sim_time_ns: Callable[[], int]) -> None:
+        self._node = node
+        self._sim_time_ns = sim_time_ns
+        self._recorder: Optional[SessionRecorder] = None
+        self._error = ''
+        node.create_service(Trigger, '~/start_recording', self._on_start)
+        node.create_service(Trigger, '~/stop_recording', self._on_stop)
+
+    @property
+    def state(self) -> str:
+        """Return ``off`` (never started), ``idle``, ``recording`` or ``failed``."""
+        if self._error:
+            return 'failed'
+        return self._recorder.state if self._recorder is not None else 'off'
+
+    def metadata(self) -> dict:
+        """Return the ``synchro_ros`` metadata record: what re-simulates the session."""
+        node = self._node
+        mesh = node.values['mesh_angle_rad']
+        return session_metadata(
+            node.model_params.to_mapping(),
+            {'initial.input_speed_rad_s': node.initial.input_speed_rad_s,
+             'initial.output_speed_rad_s': node.initial.output_speed_rad_s},
+            {'mesh_angle_rad': None if math.isnan(mesh) else mesh, 'seed': node.values['seed']},
+            extra={'preset': node.values['preset'],
+                   'actuation.mode': node.values['actuation.mode'],
+                   'publish_rate_hz': node.values['publish_rate_hz'],
+                   'real_time_factor': node.values['real_time_factor'],
+                   'node': node.get_fully_qualified_name()})
+
+    def start(self) -> str:
+        """
+        Start a session file (idempotent while recording).
+
+        :return: the file path, or the error message (state ``failed``).
+        """
+        if self._recorder is not None and self._recorder.state == 'recording':
+            return str(self._recorder.files[-1])
+        values = self._node.values
+        self._error = ''
+        try:
+            config = WriterConfig(directory=values['recording.directory'],
+                                  compression=values['recording.compression'])
+            self._recorder = SessionRecorder(
+                self._node, config, topics=list(values['recording.topics']),
+                metadata={'synchro_ros': self.metadata()}, time_source_ns=self._sim_time_ns)
+            return str(self._recorder.start())
+        except SynchroError as err:
+            self._error = f'recording failed: {err}'
+            self._node.get_logger().error(self._error)
+            return self._error
+
+    def stop(self) -> str:
+        """
+        Finish the session file (idempotent).
+
+        :return: the files written, space separated, or a reason.
+        """
+        if self._recorder is None:
+            return 'not recording'
+        files = self._recorder.stop()
+        if self._recorder.state == 'failed':
+            return f'recording failed: {self._recorder.error}'
+        return ' '.join(str(f) for f in files)
+
+    def diagnostic_status(self, name: str) -> DiagnosticStatus:
+        """
+        Return the recording status for ``/diagnostics``.
+
+        :param name: the status name.
+        :return: the recorder's status, ERROR when failed, ``off`` before any start.
+        """
+        if self._error:
+            return DiagnosticStatus(level=DiagnosticStatus.ERROR, name=name, message=self._error,
+                                    hardware_id=self._node.get_fully_qualified_name())
+        if self._recorder is None:
+            return DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message='off',
+                                    hardware_id=self._node.get_fully_qualified_name())
+        return self._recorder.diagnostic_status(name)
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        response.message = self.start()
+        response.success = self.state == 'recording'
+        return response
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response
+                 ) -> Trigger.Response:
+        was = self.state
+        response.message = self.stop()
+        response.success = was == 'recording' and self.state != 'failed'
+        return response
