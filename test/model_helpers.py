@@ -5,7 +5,7 @@ from typing import Any, Dict, Optional
 
 from synchro_ros.io.config import load_preset
 from synchro_ros.model import Command, InitialState, Phase, simulate, StepProfile, \
-    SynchroParams, Synchronizer
+    Synchronizer, SynchroParams
 
 # The closed forms of physics.md s5 assume: no drag, rigid output (inertia >> J1),
 # a rigid linkage passing the force unchanged, and constant friction.

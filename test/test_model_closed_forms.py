@@ -2,12 +2,10 @@
 
 import math
 
-import pytest
-
-from synchro_ros.model import Command, InitialState, Phase, Synchronizer
-
 from model_helpers import closed_form_sync_time, ideal_params, run, run_until, \
     sync_constants
+import pytest
+from synchro_ros.model import Command, InitialState, Phase, Synchronizer
 
 PRESETS = ('passenger_car', 'heavy_truck')
 FORCES = {'passenger_car': 400.0, 'heavy_truck': 2500.0}
@@ -113,6 +111,7 @@ def test_blocking_holds_whatever_the_force(force):
     sync_rows = res.phase == int(Phase.SYNCHRONIZATION)
     assert sync_rows.sum() > 5
     x = res.states['sleeve_position_m'][sync_rows]
+    assert max(abs(x - p.sleeve.ring_chamfer_position_m)) < 1e-12   # never passes
     # Held exactly as long as the speeds need to match under this force, then released.
     rep = res.report
     t_ref = closed_form_sync_time(p, force, rep['delta_omega_at_sync_start_rad_s'])

@@ -5,12 +5,11 @@ import subprocess
 import sys
 
 import pytest
-import yaml
-
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset, preset_path
 from synchro_ros.model import param_specs, SynchroParams
 from synchro_ros.model.derived import Derived
+import yaml
 
 SPECS = [s for s in param_specs() if not s.choices and not isinstance(s.default, tuple)]
 

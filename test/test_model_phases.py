@@ -3,16 +3,14 @@
 import itertools
 import math
 
+from model_helpers import ideal_params
 import pytest
-
 from synchro_ros.errors import ConfigError, ModelFault
 from synchro_ros.io.config import load_preset
 from synchro_ros.model import (Command, DriverProfile, InitialState, MESH_SITUATIONS, Phase,
-                               simulate, StepProfile, SynchroParams, Synchronizer,
+                               simulate, StepProfile, Synchronizer, SynchroParams,
                                VelocityProfile)
 from synchro_ros.model.derived import Derived
-
-from model_helpers import ideal_params
 
 FULL_ORDER = [Phase(i) for i in range(1, 10)]
 

@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help='override a model parameter, e.g. model.cone.count=2 (repeatable)')
     ap.add_argument('--profile', choices=('step', 'ramp', 'driver'), default='step')
     ap.add_argument('--force', type=float, metavar='N',
-                    help='knob force [N] (default: the preset\'s)')
+                    help="knob force [N] (default: the preset's)")
     ap.add_argument('--ramp-rate', type=float, default=2000.0, metavar='N_PER_S',
                     help='knob force rise rate of the ramp profile [N/s]')
     ap.add_argument('--actuation', choices=('force', 'velocity'), default='force',
@@ -117,8 +117,7 @@ def write_csv(path: str, result: SimulationResult) -> None:
     """Write one row per sample: time, phase, every state and force."""
     from synchro_ros.model import PHASE_NAMES
     names = list(result.states) + list(result.forces)
-    columns = [result.states[n] for n in result.states] + [result.forces[n] for n in
-                                                             result.forces]
+    columns = list(result.states.values()) + list(result.forces.values())
     try:
         with open(path, 'w', newline='') as out:
             writer = csv.writer(out)

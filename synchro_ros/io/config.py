@@ -9,11 +9,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-import yaml
-
 from synchro_ros import paths
 from synchro_ros.errors import ConfigError
 from synchro_ros.model import InitialState, SynchroParams
+import yaml
 
 PRESETS = ('passenger_car', 'heavy_truck')
 

@@ -7,7 +7,8 @@ from synchro_ros.errors import ConfigError
 
 
 class Derived:
-    """Plain attributes the hot path reads (radians, metres, newtons; no lookups).
+    """
+    Plain attributes the hot path reads (radians, metres, newtons; no lookups).
 
     :param p: a ``SynchroParams``
     """
@@ -62,12 +63,14 @@ class Derived:
         self.unblock_end_m = s.ring_chamfer_position_m + self.unblock_travel_m
         self.mu0 = c.friction_coefficient
         mu_design = min((m for _, m in self.mu_table), default=self.mu0)
-        self.blocking_margin = mu_design * self.cone_capacity_m / (ch.ring_radius_m * self.cot_ring)
+        self.blocking_margin = mu_design * self.cone_capacity_m / (
+            ch.ring_radius_m * self.cot_ring)
         self.ring_heat_capacity_j_per_k = r.mass_kg * p.thermal.specific_heat_j_per_kgk
 
 
 def check_consistency(p: Any) -> None:
-    """Check the rules that involve more than one field.
+    """
+    Check the rules that involve more than one field.
 
     :raises ConfigError: naming the keys and values involved
     """

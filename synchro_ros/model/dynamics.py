@@ -217,8 +217,8 @@ class Dynamics:
         dy[PHI_SR] = wr - wo
         dy[W_O] = (self.t_drag_o - self.t_drive + t_lug) / p.output.inertia_kgm2
         if self.ring_mode == 'gear':
-            dy[W_G] = dy[W_SR] = (self.t_drag_g - t_lug) / (p.input.inertia_kgm2
-                                                           + p.ring.inertia_kgm2)
+            j_g = p.input.inertia_kgm2 + p.ring.inertia_kgm2
+            dy[W_G] = dy[W_SR] = (self.t_drag_g - t_lug) / j_g
             self._cone_report(f, f_ax, 0.0, 0.0, dy)
             return
         slip = wg - wr

@@ -1,4 +1,5 @@
-"""Model parameters: one frozen, validated dataclass per group, and one loader.
+"""
+Model parameters: one frozen, validated dataclass per group, and one loader.
 
 Every field carries its unit in its name and a ``spec`` (unit, range, description) in
 the dataclass field metadata.  ``SynchroParams.from_mapping`` serves YAML presets, ROS
@@ -24,7 +25,8 @@ def _p(default: Any, unit: str, lo: float, hi: float, description: str,
 
 
 def _check_fields(obj: Any, group: str) -> None:
-    """Validate every field of a parameter group against its spec.
+    """
+    Validate every field of a parameter group against its spec.
 
     :raises ConfigError: naming the key, unit, range and value of the first bad field
     """
@@ -63,7 +65,8 @@ class InputParams(_Group):
     """Body 1: clutch gear, gear wheels, countershaft, clutch disc (reflected)."""
 
     GROUP = 'input'
-    inertia_kgm2: float = _p(0.015, 'kg*m^2', 1e-5, 100.0, 'J1, input side reflected to the clutch gear')
+    inertia_kgm2: float = _p(0.015, 'kg*m^2', 1e-5, 100.0,
+                             'J1, input side reflected to the clutch gear')
     drag_viscous_nms: float = _p(0.001, 'N*m*s/rad', 0.0, 10.0, 'c1: drag T = -c1*omega')
     drag_coulomb_nm: float = _p(0.2, 'N*m', 0.0, 100.0, 'constant drag torque opposing omega')
 
@@ -83,8 +86,10 @@ class DrivelineParams(_Group):
     """Body 6: elastic driveline to the wheels, vehicle inertia reflected to the output."""
 
     GROUP = 'driveline'
-    inertia_kgm2: float = _p(8.0, 'kg*m^2', 1e-5, 1e9, 'J_drive, vehicle reflected to the output shaft')
-    stiffness_nm_per_rad: float = _p(6000.0, 'N*m/rad', 0.0, 1e7, 'k_drive (0 decouples the vehicle)')
+    inertia_kgm2: float = _p(8.0, 'kg*m^2', 1e-5, 1e9,
+                             'J_drive, vehicle reflected to the output shaft')
+    stiffness_nm_per_rad: float = _p(6000.0, 'N*m/rad', 0.0, 1e7,
+                                     'k_drive (0 decouples the vehicle)')
     damping_nms_per_rad: float = _p(15.0, 'N*m*s/rad', 0.0, 1e5, 'c_drive')
 
 
@@ -101,9 +106,11 @@ class ConeParams(_Group):
     friction_coefficient: float = _p(0.10, '-', 0.01, 0.5, 'mu_c (mu0 when slip-dependent)')
     friction_slope_s_per_rad: float = _p(0.0, 's/rad', 0.0, 0.1, 'mu1 in mu = mu0 + mu1*abs(dw)')
     static_friction_coefficient: float = _p(0.12, '-', 0.01, 0.6, 'mu_cs for lock-up')
-    friction_table_slip_rad_s: tuple = _p((), 'rad/s', 0.0, 1e4, 'slip points of a mu table (empty = off)')
+    friction_table_slip_rad_s: tuple = _p((), 'rad/s', 0.0, 1e4,
+                                          'slip points of a mu table (empty = off)')
     friction_table_mu: tuple = _p((), '-', 0.01, 0.5, 'mu at those slip points')
-    oil_film_drag_nms: float = _p(0.0005, 'N*m*s/rad', 0.0, 1.0, 'viscous oil-film coupling gear-ring')
+    oil_film_drag_nms: float = _p(0.0005, 'N*m*s/rad', 0.0, 1.0,
+                                  'viscous oil-film coupling gear-ring')
 
 
 @dataclass(frozen=True)
@@ -125,11 +132,15 @@ class GearParams(_Group):
 
     GROUP = 'gear'
     dog_teeth: int = _p(32, '-', 8, 120, 'N, number of dog teeth')
-    backlash_deg: float = _p(1.0, 'deg', 0.0, 10.0, 'total angular backlash sleeve tooth in gear gap')
+    backlash_deg: float = _p(1.0, 'deg', 0.0, 10.0,
+                             'total angular backlash sleeve tooth in gear gap')
     tip_land_deg: float = _p(0.4, 'deg', 0.0, 5.0, 'flat land width of each tooth tip')
-    contact_stiffness_n_per_m: float = _p(2.0e6, 'N/m', 1e4, 1e9, 'sleeve-gear tooth contact stiffness')
-    contact_damping_ns_per_m: float = _p(400.0, 'N*s/m', 0.0, 1e6, 'sleeve-gear tooth contact damping')
-    clash_speed_threshold_rad_s: float = _p(10.0, 'rad/s', 0.01, 1e3, 'dog contact above this slip is a clash')
+    contact_stiffness_n_per_m: float = _p(2.0e6, 'N/m', 1e4, 1e9,
+                                          'sleeve-gear tooth contact stiffness')
+    contact_damping_ns_per_m: float = _p(400.0, 'N*s/m', 0.0, 1e6,
+                                         'sleeve-gear tooth contact damping')
+    clash_speed_threshold_rad_s: float = _p(10.0, 'rad/s', 0.01, 1e3,
+                                            'dog contact above this slip is a clash')
 
 
 @dataclass(frozen=True)
@@ -140,8 +151,10 @@ class RingParams(_Group):
     mass_kg: float = _p(0.06, 'kg', 0.005, 5.0, 'm_sr')
     inertia_kgm2: float = _p(8.0e-5, 'kg*m^2', 1e-7, 0.1, 'J_sr')
     axial_gap_m: float = _p(0.6e-3, 'm', 1e-5, 5e-3, 'axial travel of the ring to cone contact')
-    index_play_deg: float = _p(2.5, 'deg', 0.1, 20.0, 'phi_idx, ring rotation to its index position')
-    axial_stiffness_n_per_m: float = _p(0.0, 'N/m', 0.0, 1e10, 'elastic ring deformation (0 = rigid)')
+    index_play_deg: float = _p(2.5, 'deg', 0.1, 20.0,
+                               'phi_idx, ring rotation to its index position')
+    axial_stiffness_n_per_m: float = _p(0.0, 'N/m', 0.0, 1e10,
+                                        'elastic ring deformation (0 = rigid)')
     boost_angle_deg: float = _p(0.0, 'deg', 0.0, 45.0, 'hub boost surface angle (0 = no boost)')
 
 
@@ -152,8 +165,10 @@ class SleeveParams(_Group):
     GROUP = 'sleeve'
     mass_kg: float = _p(0.35, 'kg', 0.05, 10.0, 'm_sl')
     drag_viscous_ns_per_m: float = _p(2.0, 'N*s/m', 0.0, 1e4, 'axial viscous drag of the sleeve')
-    ring_chamfer_position_m: float = _p(2.2e-3, 'm', 1e-4, 0.03, 'sleeve travel to the ring chamfer tips')
-    gear_chamfer_position_m: float = _p(5.0e-3, 'm', 1e-4, 0.04, 'sleeve travel to the dog chamfer tips')
+    ring_chamfer_position_m: float = _p(2.2e-3, 'm', 1e-4, 0.03,
+                                        'sleeve travel to the ring chamfer tips')
+    gear_chamfer_position_m: float = _p(5.0e-3, 'm', 1e-4, 0.04,
+                                        'sleeve travel to the dog chamfer tips')
     travel_m: float = _p(9.0e-3, 'm', 1e-3, 0.05, 'sleeve travel neutral to end stop')
 
 
@@ -169,8 +184,10 @@ class DetentParams(_Group):
     preload_compression_m: float = _p(2.0e-3, 'm', 0.0, 0.02, 'y0, spring compression when seated')
     max_compression_m: float = _p(1.0e-3, 'm', 1e-5, 0.01, 'y_max, radial lift at release')
     ramp_angle_deg: float = _p(45.0, 'deg', 5.0, 80.0, 'gamma, detent ramp angle')
-    friction_coefficient: float = _p(0.1, '-', 0.0, 0.5, 'mu_d of ball/strut on sleeve and ring lugs')
-    neutral_hold_force_n: float = _p(20.0, 'N', 0.0, 1e4, 'rail detent holding the sleeve in neutral (strut kind)')
+    friction_coefficient: float = _p(0.1, '-', 0.0, 0.5,
+                                     'mu_d of ball/strut on sleeve and ring lugs')
+    neutral_hold_force_n: float = _p(20.0, 'N', 0.0, 1e4,
+                                     'rail detent holding the sleeve in neutral (strut kind)')
 
 
 @dataclass(frozen=True)
@@ -250,7 +267,8 @@ class SynchroParams:
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any],
                      base: 'SynchroParams' = None) -> 'SynchroParams':
-        """Build parameters from nested or dotted keys, over ``base`` (defaults if None).
+        """
+        Build parameters from nested or dotted keys, over ``base`` (defaults if None).
 
         Accepts ``{'cone': {'count': 2}}``, ``{'cone.count': 2}`` and
         ``{'model.cone.count': 2}`` alike.
@@ -328,7 +346,7 @@ def _coerce(group: type, name: str, value: Any, key: str) -> Any:
     try:
         if isinstance(default, tuple):
             if isinstance(value, str):
-                value = [v for v in value.replace('[', '').replace(']', '').split(',') if v.strip()]
+                value = [v for v in value.strip('[]').split(',') if v.strip()]
             return tuple(float(v) for v in value)
         if isinstance(default, str):
             return str(value)

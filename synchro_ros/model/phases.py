@@ -26,7 +26,8 @@ class Phase(IntEnum):
 
     @classmethod
     def from_name(cls, name: str) -> 'Phase':
-        """Return the phase with this public name.
+        """
+        Return the phase with this public name.
 
         :raises KeyError: for an unknown name
         """
@@ -43,7 +44,8 @@ PHASE_TABLE: Dict[Phase, Tuple[str, str]] = {
                             'on the cone'),
     Phase.RING_UNBLOCKING: ('ring_unblocking', 'index torque turns the locked ring and gear back, '
                             'sleeve passes the ring teeth'),
-    Phase.SECOND_FREE_FLY: ('second_free_fly', 'cone unloaded, sleeve travels to the dog chamfers'),
+    Phase.SECOND_FREE_FLY: ('second_free_fly',
+                            'cone unloaded, sleeve travels to the dog chamfers'),
     Phase.SECOND_BUMP_START: ('second_bump_start', 'sleeve chamfers reach the dog chamfers'),
     Phase.GEAR_TURNING: ('gear_turning', 'sleeve turns the clutch gear into the tooth gaps'),
     Phase.LAST_FREE_FLY: ('last_free_fly', 'sleeve slides to its end stop'),

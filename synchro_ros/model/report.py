@@ -9,7 +9,8 @@ from synchro_ros.model.state import (E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IMPACT, E
 REPORT_KEYS = (
     'completed', 'clash', 'outcome', 'mesh_situation', 'mesh_angle_rad', 'shift_time_s',
     'sync_time_s', 'delta_omega_at_sync_start_rad_s', 'peak_sleeve_force_n',
-    'peak_knob_force_n', 'sync_force_n', 'second_bump_peak_n', 'second_bump_ratio', 'sleeve_impulse_ns',
+    'peak_knob_force_n', 'sync_force_n', 'second_bump_peak_n', 'second_bump_ratio',
+    'sleeve_impulse_ns',
     'knob_impulse_ns', 'cone_friction_work_j', 'sync_friction_work_j',
     'specific_friction_work_j_mm2',
     'peak_friction_power_w', 'mean_friction_power_w', 'ring_temperature_rise_k',

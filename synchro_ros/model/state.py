@@ -66,7 +66,8 @@ class PhaseEvent:
 
 @dataclass
 class StepResult:
-    """What one call of ``Synchronizer.step`` produced.
+    """
+    What one call of ``Synchronizer.step`` produced.
 
     ``status`` is ``running`` or ``failed`` (then ``message`` says why); ``report`` is
     the shift report when a shift ended inside this step.

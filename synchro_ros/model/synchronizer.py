@@ -12,6 +12,7 @@ import random
 from typing import List, Optional
 
 from synchro_ros.errors import ConfigError, ModelFault
+from synchro_ros.model import contact
 from synchro_ros.model.derived import Derived
 from synchro_ros.model.dynamics import Dynamics
 from synchro_ros.model.params import SynchroParams
@@ -21,7 +22,6 @@ from synchro_ros.model.state import (Command, E_IN, InitialState, N_STATE, Phase
                                      PHI_SR, StepResult, T_RING, TH_D, TH_G, TH_O, V_FK, V_SL,
                                      W_D, W_G, W_O, W_SR, X_FK, X_SL, Y_SD)
 from synchro_ros.model.transitions import classify_mesh, EVENTS, Transitions, wrap_angle
-from synchro_ros.model import contact
 
 MAX_CASCADE = 16
 _CONTACT_PHASES = (Phase.SECOND_BUMP_START, Phase.GEAR_TURNING, Phase.LAST_FREE_FLY)
@@ -279,5 +279,3 @@ class Synchronizer(Dynamics, Transitions):
         self.mesh_angle_used_rad = angle
         self.mesh_offset_rad = angle - (self.y[TH_O] - self.y[TH_G])
         self.mesh_situation = classify_mesh(self.d, self._mesh_arc(self.y))
-
-

@@ -320,4 +320,3 @@ def classify_mesh(d: object, arc_m: float) -> str:
 def wrap_angle(angle: float, pitch: float) -> float:
     """Wrap ``angle`` to [-pitch/2, pitch/2)."""
     return (angle + 0.5 * pitch) % pitch - 0.5 * pitch
-
