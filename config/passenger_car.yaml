@@ -84,6 +84,6 @@ model:
     heat_transfer_w_per_k: 2.0
     oil_temperature_k: 353.15        # 80 degC oil
   numerics:
-    max_step_s: 0.0005
-    contact_step_s: 2.0e-5
+    max_step_s: 0.001           # RK4; fastest smooth mode is the driveline near 44 Hz
+    contact_step_s: 1.0e-4      # sleeve on the tooth contact near 380 Hz
     event_tolerance_s: 1.0e-8

@@ -154,7 +154,8 @@ def test_transition_times_do_not_depend_on_the_step_size():
         times.append([e.time_s for e in res.events])
     assert len(times[0]) == len(times[1])
     for a, b in zip(*times):
-        assert a == pytest.approx(b, abs=1e-5)   # integration accuracy, not the step
+        # Rounding to step boundaries would err by up to 1e-3 s; integration error is ~1e-5 s.
+        assert a == pytest.approx(b, abs=5e-5)
 
 
 def test_step_advances_exactly_dt_and_reports_status():

@@ -17,7 +17,7 @@ import math
 from typing import Tuple
 
 NO_CONTACT = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-FRICTION_SPEED_M_S = 0.01  # regularisation of the Coulomb sign
+FRICTION_SPEED_M_S = 0.05  # regularisation of the Coulomb sign (keeps h = 1e-4 stable)
 
 
 def penetration(d: object, z: float, s: float) -> Tuple[float, float, float]:

@@ -229,8 +229,8 @@ class NumericsParams(_Group):
     """Integrator settings (not physics)."""
 
     GROUP = 'numerics'
-    max_step_s: float = _p(5e-4, 's', 1e-6, 0.01, 'largest internal step away from contacts')
-    contact_step_s: float = _p(2e-5, 's', 1e-7, 1e-3, 'largest internal step during dog contact')
+    max_step_s: float = _p(1e-3, 's', 1e-6, 0.01, 'largest internal step away from contacts')
+    contact_step_s: float = _p(1e-4, 's', 1e-7, 1e-3, 'largest internal step during dog contact')
     event_tolerance_s: float = _p(1e-8, 's', 1e-12, 1e-4, 'time tolerance of event location')
 
 
