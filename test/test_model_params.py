@@ -97,3 +97,10 @@ def test_model_package_is_pure():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_model_doc_lists_every_parameter():
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'model.md').read_text()
+    missing = [s.key for s in param_specs() if f'`{s.key}`' not in doc]
+    assert not missing
