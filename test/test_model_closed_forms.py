@@ -139,3 +139,45 @@ def test_design_blocking_margin_is_the_torque_ratio():
     ref = c.friction_coefficient * k['radius_m'] / (ch.ring_radius_m * k['sin_alpha']) * \
         math.tan(delta + math.atan(ch.ring_friction_coefficient))
     assert rep['blocking_margin'] == pytest.approx(ref, rel=1e-12)
+
+
+def test_friction_table_matches_the_law_it_tabulates():
+    mu0, mu1 = 0.08, 0.0005
+    linear = run(ideal_params(cone__friction_coefficient=mu0,
+                              cone__friction_slope_s_per_rad=mu1), 400.0).report
+    slips = [0.0, 50.0, 100.0, 200.0]
+    table = run(ideal_params(cone__friction_coefficient=mu0,
+                             cone__friction_table_slip_rad_s=slips,
+                             cone__friction_table_mu=[mu0 + mu1 * s for s in slips]),
+                400.0).report
+    assert table['sync_time_s'] == pytest.approx(linear['sync_time_s'], rel=1e-6)
+
+
+def test_ring_temperature_rise_is_work_over_heat_capacity_without_cooling():
+    p = ideal_params(thermal__heat_transfer_w_per_k=0.0)
+    rep = run(p, 400.0).report
+    heat_capacity = p.ring.mass_kg * p.thermal.specific_heat_j_per_kgk
+    assert rep['ring_temperature_rise_k'] == pytest.approx(
+        rep['cone_friction_work_j'] / heat_capacity, rel=1e-6)
+    cooled = run(ideal_params(thermal__heat_transfer_w_per_k=20.0), 400.0).report
+    assert cooled['ring_temperature_rise_k'] < rep['ring_temperature_rise_k']
+
+
+def test_ring_compliance_moves_the_blocked_sleeve_by_force_over_stiffness():
+    k = 2.0e7
+    p = ideal_params(ring__axial_stiffness_n_per_m=k)
+    res = run(p, 400.0, sample_s=2e-4)
+    rows = res.phase == int(Phase.SYNCHRONIZATION)
+    x = res.states['sleeve_position_m'][rows]
+    assert x[-1] - p.sleeve.ring_chamfer_position_m == pytest.approx(400.0 / k, rel=1e-9)
+    assert res.report['energy_balance_error'] < 1e-3
+
+
+def test_double_cone_shortens_the_synchronization():
+    single = run(ideal_params(cone__count=1), 400.0).report
+    double = run(ideal_params(cone__count=2), 400.0).report
+    p = ideal_params(cone__count=2)
+    r1, step = p.cone.mean_radius_m, p.cone.radius_step_m
+    ratio = (r1 + (r1 - step)) / r1
+    dw = double['delta_omega_at_sync_start_rad_s'] / single['delta_omega_at_sync_start_rad_s']
+    assert single['sync_time_s'] / double['sync_time_s'] == pytest.approx(ratio / dw, rel=0.01)
