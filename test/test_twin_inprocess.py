@@ -1,0 +1,283 @@
+"""
+synchro_twin without a process boundary: pure helpers, parameters, services.
+
+The pure helpers (scheduler, command filter, report formatting, parameter tables) are
+tested without ROS; the node runs in a private rclpy Context with its own executor.
+"""
+
+import math
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_srvs.srv import SetBool, Trigger
+from synchro_ros.errors import ConfigError
+from synchro_ros.model import param_specs, REPORT_KEYS
+from synchro_ros.ros import twin_core as core
+from synchro_ros.ros import twin_params as tp
+
+
+# ------------------------------------------------------------------ pure helpers
+def test_scheduler_steps_whole_periods_and_never_the_wall_interval() -> None:
+    s = core.RealTimeScheduler(0.002, 1.0)
+    s.start(10.0)
+    assert s.due(10.0005) == 0
+    assert s.due(10.0021) == 1
+    assert s.due(10.0030) == 0          # 1.5 periods since anchor: one already taken
+    assert s.due(10.0081) == 3          # late tick: catch up 3 whole steps, one overrun
+    assert s.overruns == 1
+    assert s.due(10.0100) == 1
+    assert s.overruns == 1
+
+
+def test_scheduler_caps_catch_up_and_counts_dropped_steps() -> None:
+    s = core.RealTimeScheduler(0.001, 1.0, max_catchup_s=0.01)
+    s.start(0.0)
+    assert s.due(1.0) == 10             # a 1 s stall: only 10 ms are made up
+    assert s.dropped_steps == 990
+    assert s.due(1.0005) == 0           # re-anchored at the stall: no spiral
+    assert s.due(1.0011) == 1
+
+
+@pytest.mark.parametrize('factor', [0.5, 1.0, 4.0])
+def test_scheduler_follows_the_real_time_factor(factor: float) -> None:
+    s = core.RealTimeScheduler(0.002, factor)
+    s.start(0.0)
+    steps = sum(s.due(k * 0.001) for k in range(1, 2001))   # a 1 kHz tick for 2 s
+    assert steps * 0.002 == pytest.approx(2.0 * factor, abs=0.002)
+
+
+def test_rate_meter() -> None:
+    m = core.RateMeter(1.0)
+    assert math.isnan(m.factor())
+    for k in range(30):
+        m.add(k * 0.1, k * 0.2)
+    assert m.factor() == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize('value', [math.nan, math.inf, -math.inf, 1e12, -1000.5])
+def test_command_filter_rejects_and_keeps_the_last_valid(value: float) -> None:
+    f = core.CommandFilter(max_knob_force_n=1000.0, timeout_s=0.5)
+    assert f.offer('force', 70.0, 0.0)
+    assert not f.offer('force', value, 0.1)
+    assert (f.received, f.rejected) == (2, 1)
+    assert f.current(0.2) == (70.0, 0.0)
+    assert 'shift_force' in f.last_rejection
+
+
+def test_command_filter_timeout_drops_to_zero() -> None:
+    f = core.CommandFilter(timeout_s=0.5)
+    f.offer('force', 70.0, 1.0)
+    f.offer('velocity', 0.1, 1.0)
+    assert f.current(1.4) == (70.0, 0.1)
+    assert f.current(1.6) == (0.0, 0.0)
+    assert f.timeouts == 2
+    f.timeout_s = 0.0
+    f.offer('force', 5.0, 2.0)
+    assert f.current(1e6) == (5.0, 0.0)
+
+
+def test_report_values_round_trip() -> None:
+    report = {'completed': True, 'clash': False, 'outcome': 'engaged', 'count': 3,
+              'shift_time_s': 0.1318772958374023, 'sync_time_s': None, 'x': 1e-17}
+    items = core.report_items(report)
+    assert dict(items)['shift_time_s'] == '0.1318772958374023'
+    assert dict(items)['sync_time_s'] == ''
+    assert core.parse_report(items) == report
+    assert core.report_summary(report).startswith('engaged in 0.132 s')
+
+
+def test_joint_arrays_follow_the_contract() -> None:
+    state = list(range(25))
+    forces = {'cone_torque_nm': 5.0, 'driveline_torque_nm': 7.0, 'sleeve_force_n': 9.0}
+    pos, vel, eff = core.joint_arrays(state, forces)
+    assert pos == [0, 3, 5, 9, 11] and vel == [1, 4, 6, 10, 12]
+    assert eff == [5.0, -5.0, 9.0, 7.0, 7.0]
+
+
+def test_params_file_layout_and_unknown_keys(tmp_path) -> None:
+    from synchro_ros import paths
+    values = tp.load_params_file(paths.config_file('synchro_twin.yaml'))
+    assert values['publish_rate_hz'] == 500.0 and values['clock.publish'] is False
+    assert set(values) <= set(tp.NODE_PARAM_BY_NAME)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('synchro_twin:\n  ros__parameters:\n    publish_rate: 3\n')
+    with pytest.raises(ConfigError, match='publish_rate'):
+        tp.load_params_file(bad)
+
+
+def test_node_value_checks_name_range_and_value() -> None:
+    assert tp.check_node_value('publish_rate_hz', 500.0) is None
+    reason = tp.check_node_value('publish_rate_hz', 5000.0)
+    assert 'publish_rate_hz' in reason and '2000' in reason and '5000' in reason
+    assert 'velocity' in tp.check_node_value('actuation.mode', 'servo')
+
+
+# ------------------------------------------------------------------ the node
+@pytest.fixture
+def ctx():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def make_twin(ctx, **overrides):
+    from synchro_ros.ros.twin_node import TwinNode
+    params = [Parameter(k, value=v) for k, v in overrides.items()]
+    return TwinNode(context=ctx, parameter_overrides=params)
+
+
+def test_every_parameter_is_declared_with_a_description(ctx) -> None:
+    node = make_twin(ctx, real_time_factor=0.0)
+    try:
+        names = [s.key for s in param_specs()] + [p.name for p in tp.NODE_PARAMS]
+        for name in names:
+            assert node.has_parameter(name), name
+        desc = node.describe_parameter('model.cone.mean_radius_m')
+        assert 'm' in desc.description and desc.floating_point_range[0].to_value == 0.2
+        assert node.describe_parameter('model.cone.count').integer_range[0].to_value == 3
+        assert node.describe_parameter('preset').read_only
+        # An empty table is declared as an unset DOUBLE_ARRAY (rclpy types [] as bytes).
+        table = node.describe_parameter('model.cone.friction_table_mu')
+        assert table.type == Parameter.Type.DOUBLE_ARRAY.value
+    finally:
+        node.destroy_node()
+
+
+def test_preset_and_overrides_layering(ctx) -> None:
+    node = make_twin(ctx, preset='heavy_truck', publish_rate_hz=250)
+    try:
+        from synchro_ros.io.config import load_preset
+        truck = load_preset('heavy_truck')
+        assert node.get_parameter('publish_rate_hz').value == 250.0
+        assert node.get_parameter('model.cone.count').value == truck.params.cone.count
+        assert node.model_params == truck.params
+        assert node.get_parameter('initial.input_speed_rad_s').value == \
+            truck.initial.input_speed_rad_s
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('name, value, fragment', [
+    ('model.cone.count', 7, 'model.cone.count = 7'),
+    ('publish_rate_hz', 0.0, '[1.0, 2000.0] Hz'),
+    ('actuation.mode', 'servo', "'servo' is not one of"),
+    ('mesh_angle_rad', 3.0, 'mesh_angle_rad = 3.0'),
+])
+def test_invalid_parameters_are_refused_at_start(ctx, name, value, fragment) -> None:
+    with pytest.raises(ConfigError, match=fragment.replace('[', r'\[').replace(']', r'\]')):
+        make_twin(ctx, **{name: value})
+
+
+def test_run_time_parameter_changes(ctx) -> None:
+    node = make_twin(ctx, real_time_factor=0.0)
+    try:
+        bad = node.set_parameters([Parameter('model.cone.count', value=9)])[0]
+        assert not bad.successful and 'model.cone.count' in bad.reason
+        bad = node.set_parameters([Parameter('actuation.mode', value='servo')])[0]
+        assert not bad.successful and 'servo' in bad.reason
+        bad = node.set_parameters([Parameter('model.cone.friction_table_mu', value=[0.1])])[0]
+        assert not bad.successful and 'friction_table' in bad.reason
+        ro = node.set_parameters([Parameter('preset', value='heavy_truck')])[0]
+        assert not ro.successful
+        assert node.set_parameters([Parameter('use_sim_time', value=False)])[0].successful
+        # Rates apply at once.
+        assert node.set_parameters([Parameter('publish_rate_hz', value=100.0),
+                                    Parameter('real_time_factor', value=2.0)])[0].successful
+        assert node.scheduler.period_s == pytest.approx(0.01)
+        assert node.scheduler.real_time_factor == 2.0
+        assert node.commands.timeout_s == 0.5
+        assert node.set_parameters([Parameter('command_timeout_s', value=2.0)])[0].successful
+        assert node.commands.timeout_s == 2.0
+        # Model parameters apply at the next reset.
+        ok = node.set_parameters([Parameter('model.cone.friction_coefficient', value=0.08)])[0]
+        assert ok.successful and node.pending_reset
+        assert node.sync.p.cone.friction_coefficient == 0.10
+        node.reset()
+        assert node.sync.p.cone.friction_coefficient == 0.08 and not node.pending_reset
+    finally:
+        node.destroy_node()
+
+
+def test_services_reset_and_pause(ctx) -> None:
+    node = make_twin(ctx, real_time_factor=0.0, publish_rate_hz=500.0)
+    client_node = rclpy.create_node('twin_test_client', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    executor.add_node(client_node)
+
+    def call(srv_type, name, request):
+        client = client_node.create_client(srv_type, name)
+        assert client.wait_for_service(timeout_sec=10.0)
+        future = client.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        return future.result()
+
+    def spin_for(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+
+    try:
+        node.commands.offer('force', 70.0, node._now_s())
+        node.commands.timeout_s = 0.0
+        deadline = time.monotonic() + 30.0
+        while node.shifts == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert node.sync.phase.public_name == 'engaged' and node.shifts == 1
+        assert call(SetBool, '/synchro_twin/pause', SetBool.Request(data=True)).success
+        t_paused, sim_paused = node.sync.t, node.sim_ns
+        spin_for(0.3)
+        assert (node.sync.t, node.sim_ns) == (t_paused, sim_paused)
+        assert call(SetBool, '/synchro_twin/pause', SetBool.Request(data=False)).success
+        spin_for(0.2)
+        assert node.sync.t > t_paused
+        response = call(Trigger, '/synchro_twin/reset', Trigger.Request())
+        assert response.success and 'neutral' in response.message
+        assert node.sync.phase.public_name == 'neutral'
+        assert node.commands.knob_force_n == 0.0
+        stop = call(Trigger, '/synchro_twin/stop_recording', Trigger.Request())
+        assert not stop.success and 'not recording' in stop.message
+    finally:
+        executor.shutdown()
+        client_node.destroy_node()
+        node.destroy_node()
+
+
+def test_report_status_has_every_key(ctx) -> None:
+    node = make_twin(ctx, real_time_factor=0.0)
+    got = []
+    try:
+        node.pub_report.publish = got.append
+        node.commands.offer('force', 70.0, node._now_s())
+        node.commands.timeout_s = 0.0
+        for _ in range(2000):
+            node._on_tick()
+            if got:
+                break
+        status = got[0]
+        keys = [kv.key for kv in status.values]
+        assert set(REPORT_KEYS) <= set(keys)
+        assert status.level == status.OK and status.name == '/synchro_twin/shift'
+        assert {kv.key: kv.value for kv in status.values}['outcome'] == 'engaged'
+    finally:
+        node.destroy_node()
+
+
+def test_invalid_start_parameter_exits_2_with_one_line() -> None:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args', '-p',
+         'model.cone.half_angle_deg:=40.0'], env=env, capture_output=True, text=True,
+        timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert 'model.cone.half_angle_deg' in lines[0] and '40.0' in lines[0] and '15.0' in lines[0]
+    assert 'Traceback' not in proc.stderr
