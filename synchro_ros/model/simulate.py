@@ -98,6 +98,7 @@ class SimulationResult:
     report: Optional[dict]
     status: str
     message: str
+    commands: List[tuple] = field(default_factory=list)   # (t_start_s, dt_s, knob, vel)
 
 
 def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
@@ -118,8 +119,11 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
         [tuple(sync.f[k] for k in FORCE_NAMES)]
     events: List[PhaseEvent] = []
     report, end_at = None, None
+    commands = []
     for _ in range(n_max):
-        res = sync.step(sample_s, profile(sync.t, sync.phase))
+        cmd = profile(sync.t, sync.phase)
+        commands.append((sync.t, sample_s, cmd.knob_force_n, cmd.sleeve_velocity_m_s))
+        res = sync.step(sample_s, cmd)
         times.append(res.time_s)
         phases.append(int(res.phase))
         rows.append(res.state)
@@ -136,4 +140,4 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
         np.array(times), np.array(phases),
         {name: data[:, i] for i, name in enumerate(STATE_NAMES)},
         {name: fdata[:, i] for i, name in enumerate(FORCE_NAMES)},
-        events, report, sync.status, sync.message)
+        events, report, sync.status, sync.message, commands)

@@ -6,8 +6,8 @@ their ``log_time`` spacing divided by ``--rate``, each topic with the QoS its
 publishers offered (latched topics are re-latched). Topics whose type cannot be
 imported are skipped with one warning per type; the rest plays.
 
-``--resimulate`` hands the file to ``synchro_ros.ros.resimulate.run(path, args)``,
-which re-runs the recorded commands through a fresh model (provided separately).
+``--resimulate`` hands the file to ``synchro_ros.io.resimulate.run(path, args)``,
+which re-runs the recorded commands through a fresh model and compares.
 """
 
 import argparse
@@ -210,18 +210,19 @@ def build_parser() -> argparse.ArgumentParser:
                         help='stay S seconds after the last message (delivery, latching)')
     parser.add_argument('--resimulate', action='store_true',
                         help='re-run the recorded commands through a fresh model and compare')
+    parser.add_argument('--rtol', type=float, default=1e-6,
+                        help='--resimulate: relative tolerance per signal (default 1e-6)')
+    parser.add_argument('--atol', type=float, default=1e-9,
+                        help='--resimulate: absolute tolerance per signal (default 1e-9)')
+    parser.add_argument('--set', action='append', metavar='KEY=VALUE',
+                        help='--resimulate: replace a recorded model parameter (what-if)')
     return parser
 
 
 def _resimulate(path: Path, args: argparse.Namespace) -> int:
     """Hand the file to the re-simulation module, if it is installed."""
-    try:
-        module = importlib.import_module('synchro_ros.ros.resimulate')
-    except ImportError:
-        print('synchro_replay: --resimulate is not available in this installation',
-              file=sys.stderr)
-        return 2
-    return int(module.run(path, args))
+    from synchro_ros.io import resimulate
+    return int(resimulate.run(path, args))
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

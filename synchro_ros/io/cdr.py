@@ -1,0 +1,179 @@
+"""
+Exact CDR (XCDR1, little endian) for the few standard messages the project writes.
+
+rclpy's ``serialize_message`` can pad its output; these encoders give the exact bytes
+a ROS 2 publisher sends (checked against rosbags' strict deserializer in the tests),
+so offline sessions and the twin's own channels need no rclpy.
+"""
+
+import struct
+from typing import List, Sequence, Tuple
+
+ENCAPSULATION = b'\x00\x01\x00\x00'
+
+
+class Writer:
+    """Append CDR primitives with alignment relative to the end of the encapsulation."""
+
+    def __init__(self) -> None:
+        self.buf = bytearray()
+
+    def _align(self, size: int) -> None:
+        self.buf.extend(b'\x00' * (-len(self.buf) % size))
+
+    def uint8(self, value: int) -> None:
+        """Append one byte."""
+        self.buf.append(value & 0xFF)
+
+    def uint32(self, value: int) -> None:
+        """Append an aligned unsigned 32-bit integer."""
+        self._align(4)
+        self.buf.extend(struct.pack('<I', value))
+
+    def int32(self, value: int) -> None:
+        """Append an aligned signed 32-bit integer."""
+        self._align(4)
+        self.buf.extend(struct.pack('<i', value))
+
+    def string(self, value: str) -> None:
+        """Append text as a CDR string (length counts the terminating NUL)."""
+        raw = value.encode('utf-8')
+        self.uint32(len(raw) + 1)
+        self.buf.extend(raw + b'\x00')
+
+    def float64_seq(self, values: Sequence[float]) -> None:
+        """Append a float64 sequence."""
+        self.uint32(len(values))
+        if values:
+            self._align(8)
+            self.buf.extend(struct.pack(f'<{len(values)}d', *values))
+
+    def bytes(self) -> bytes:
+        """Return the message with its encapsulation header."""
+        return ENCAPSULATION + bytes(self.buf)
+
+
+class Reader:
+    """Read CDR primitives written by ``Writer`` (or any ROS 2 publisher)."""
+
+    def __init__(self, data: bytes) -> None:
+        if data[:4] != ENCAPSULATION:
+            raise ValueError('not little-endian plain CDR')
+        self.data, self.pos = memoryview(data)[4:], 0
+
+    def _align(self, size: int) -> None:
+        self.pos += -self.pos % size
+
+    def uint8(self) -> int:
+        """Read one byte."""
+        self.pos += 1
+        return self.data[self.pos - 1]
+
+    def uint32(self) -> int:
+        """Read an aligned unsigned 32-bit integer."""
+        self._align(4)
+        self.pos += 4
+        return struct.unpack_from('<I', self.data, self.pos - 4)[0]
+
+    def int32(self) -> int:
+        """Read an aligned signed 32-bit integer."""
+        self._align(4)
+        self.pos += 4
+        return struct.unpack_from('<i', self.data, self.pos - 4)[0]
+
+    def string(self) -> str:
+        """Read a CDR string."""
+        n = self.uint32()
+        self.pos += n
+        return bytes(self.data[self.pos - n:self.pos - 1]).decode('utf-8')
+
+    def float64_seq(self) -> List[float]:
+        """Read a float64 sequence."""
+        n = self.uint32()
+        if not n:
+            return []
+        self._align(8)
+        self.pos += 8 * n
+        return list(struct.unpack_from(f'<{n}d', self.data, self.pos - 8 * n))
+
+
+def _stamp(w: Writer, stamp_ns: int) -> None:
+    w.int32(stamp_ns // 1_000_000_000)
+    w.uint32(stamp_ns % 1_000_000_000)
+
+
+def encode_string(text: str) -> bytes:
+    """Return std_msgs/msg/String."""
+    w = Writer()
+    w.string(text)
+    return w.bytes()
+
+
+def decode_string(data: bytes) -> str:
+    """Read std_msgs/msg/String."""
+    return Reader(data).string()
+
+
+def encode_float64(value: float) -> bytes:
+    """Return std_msgs/msg/Float64."""
+    return ENCAPSULATION + struct.pack('<d', value)
+
+
+def encode_float64_array(values: Sequence[float]) -> bytes:
+    """Return std_msgs/msg/Float64MultiArray with an empty layout."""
+    w = Writer()
+    w.uint32(0)          # layout.dim: no dimensions
+    w.uint32(0)          # layout.data_offset
+    w.float64_seq(values)
+    return w.bytes()
+
+
+def decode_float64_array(data: bytes) -> List[float]:
+    """Read the data of std_msgs/msg/Float64MultiArray (dimensions skipped)."""
+    r = Reader(data)
+    for _ in range(r.uint32()):
+        r.string()
+        r.uint32()
+        r.uint32()
+    r.uint32()
+    return r.float64_seq()
+
+
+def encode_joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[float],
+                       velocity: Sequence[float], effort: Sequence[float],
+                       frame_id: str = '') -> bytes:
+    """Return sensor_msgs/msg/JointState."""
+    w = Writer()
+    _stamp(w, stamp_ns)
+    w.string(frame_id)
+    w.uint32(len(names))
+    for name in names:
+        w.string(name)
+    for values in (position, velocity, effort):
+        w.float64_seq(values)
+    return w.bytes()
+
+
+def decode_joint_state(data: bytes) -> Tuple[int, List[str], List[float], List[float],
+                                             List[float]]:
+    """Read sensor_msgs/msg/JointState: (stamp_ns, names, position, velocity, effort)."""
+    r = Reader(data)
+    stamp_ns = r.int32() * 1_000_000_000 + r.uint32()
+    r.string()
+    names = [r.string() for _ in range(r.uint32())]
+    return (stamp_ns, names, r.float64_seq(), r.float64_seq(), r.float64_seq())
+
+
+def encode_diagnostic_status(level: int, name: str, message: str, hardware_id: str,
+                             values: Sequence[Tuple[str, str]]) -> bytes:
+    """Return diagnostic_msgs/msg/DiagnosticStatus."""
+    w = Writer()
+    w.uint8(level)
+    w.string(name)
+    w.string(message)
+    w.string(hardware_id)
+    w.uint32(len(values))
+    for key, value in values:
+        w.string(key)
+        w.string(value)
+    return w.bytes()

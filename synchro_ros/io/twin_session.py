@@ -1,0 +1,100 @@
+"""
+What a synchro session holds beyond the graph's topics, so it can be re-simulated.
+
+Besides the recorded topics (``joint_states``, ``phase``, ``shift_report``, commands,
+``/diagnostics``), the twin writes two channels of its own into the file (they are
+not published on the graph):
+
+- ``<node>/model_config`` (std_msgs/msg/String, JSON) at the start and at every reset:
+  model parameters, initial speeds, mesh angle, seed, actuation mode and the twin's
+  simulation time at that reset (``time_offset_s``);
+- ``<node>/applied_command`` (std_msgs/msg/Float64MultiArray) for every model step:
+  ``[t_start_s, dt_s, knob_force_n, sleeve_velocity_m_s]`` as the model received them.
+
+Given the same parameters and the same steps the model is deterministic, so
+re-running them reproduces the recorded states to rounding.
+"""
+
+import json
+import math
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+from synchro_ros.io import cdr
+from synchro_ros.io.qos_yaml import QosProfile, to_yaml
+from synchro_ros.model import InitialState, SynchroParams
+from synchro_ros.model.state import (PHI_SR, TH_D, TH_G, TH_O, V_SL, W_D, W_G, W_O, W_SR,
+                                     X_SL)
+
+JOINT_NAMES = ('clutch_gear', 'synchro_ring', 'sleeve', 'output_shaft', 'driveline')
+CONFIG_TYPE = 'std_msgs/msg/String'
+COMMAND_TYPE = 'std_msgs/msg/Float64MultiArray'
+CONFIG_QOS = to_yaml([QosProfile(history='keep_last', depth=1, reliability='reliable',
+                                 durability='transient_local')])
+COMMAND_QOS = to_yaml([QosProfile(history='keep_last', depth=1000, reliability='reliable',
+                                  durability='volatile')])
+
+
+def config_topic(node_name: str) -> str:
+    """Return the channel of model configurations for a twin node's full name."""
+    return node_name.rstrip('/') + '/model_config'
+
+
+def command_topic(node_name: str) -> str:
+    """Return the channel of applied commands for a twin node's full name."""
+    return node_name.rstrip('/') + '/applied_command'
+
+
+def joint_arrays(state: Sequence[float], forces: Mapping[str, float]
+                 ) -> Tuple[List[float], List[float], List[float]]:
+    """
+    Map a model state to JointState position, velocity and effort (JOINT_NAMES order).
+
+    ``synchro_ring``: position relative to the hub, velocity its absolute speed,
+    effort the cone friction torque acting on it (reaction of the clutch gear's).
+    ``clutch_gear`` effort is the cone torque on the gear, ``sleeve`` effort the axial
+    force on the sleeve; ``output_shaft`` and ``driveline`` efforts the driveline torque.
+
+    :param state: the model state (STATE_NAMES order).
+    :param forces: the model forces (FORCE_NAMES keys).
+    :return: positions, velocities, efforts.
+    """
+    cone = forces['cone_torque_nm']
+    drive = forces['driveline_torque_nm']
+    position = [state[TH_G], state[PHI_SR], state[X_SL], state[TH_O], state[TH_D]]
+    velocity = [state[W_G], state[W_SR], state[V_SL], state[W_O], state[W_D]]
+    effort = [cone, -cone, forces['sleeve_force_n'], drive, drive]
+    return position, velocity, effort
+
+
+def encode_config(params: SynchroParams, initial: InitialState,
+                  mesh_angle_rad: Optional[float], seed: int, actuation_mode: str,
+                  time_offset_s: float) -> bytes:
+    """Return the ``model_config`` message (JSON in a String)."""
+    mesh = None if mesh_angle_rad is None or math.isnan(mesh_angle_rad) else mesh_angle_rad
+    doc = {'model_parameters': params.to_mapping(),
+           'initial': {'input_speed_rad_s': initial.input_speed_rad_s,
+                       'output_speed_rad_s': initial.output_speed_rad_s},
+           'mesh_angle_rad': mesh, 'seed': int(seed), 'actuation_mode': actuation_mode,
+           'time_offset_s': time_offset_s}
+    return cdr.encode_string(json.dumps(doc, sort_keys=True))
+
+
+def decode_config(data: bytes) -> Dict[str, Any]:
+    """Read a ``model_config`` message into plain values (parameters validated)."""
+    doc = json.loads(cdr.decode_string(data))
+    doc['params'] = SynchroParams.from_mapping(doc['model_parameters'])
+    ini = doc['initial']
+    doc['initial_state'] = InitialState(ini['input_speed_rad_s'], ini['output_speed_rad_s'])
+    return doc
+
+
+def encode_command(t_start_s: float, dt_s: float, knob_force_n: float,
+                   sleeve_velocity_m_s: float) -> bytes:
+    """Return the ``applied_command`` message of one model step."""
+    return cdr.encode_float64_array((t_start_s, dt_s, knob_force_n, sleeve_velocity_m_s))
+
+
+def decode_command(data: bytes) -> Tuple[float, float, float, float]:
+    """Read an ``applied_command`` message: (t_start_s, dt_s, knob_n, velocity_m_s)."""
+    t, dt, knob, vel = cdr.decode_float64_array(data)
+    return t, dt, knob, vel
