@@ -36,7 +36,7 @@ class Writer:
         self.buf.extend(struct.pack('<i', value))
 
     def string(self, value: str) -> None:
-        """Append text as a CDR string (length counts the terminating NUL)."""
+        """Append text: its length counting the terminating NUL, then the bytes."""
         raw = value.encode('utf-8')
         self.uint32(len(raw) + 1)
         self.buf.extend(raw + b'\x00')
