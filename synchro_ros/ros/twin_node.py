@@ -20,6 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -77,6 +78,7 @@ class TwinNode(Node):
         self.sync = self._new_model()
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.commands = core.CommandFilter()
+        self._command = Command()
         self._apply_command_limits()
         self.sim_ns = time.time_ns()  # simulated time starts at the wall time of start
         self.paused = False
@@ -111,14 +113,25 @@ class TwinNode(Node):
             raise ConfigError(f'parameter {err}') from None
 
     def _make_endpoints(self) -> None:
-        self.pub_joints = self.create_publisher(JointState, 'joint_states', JOINT_QOS)
-        self.pub_phase = self.create_publisher(String, 'phase', LATCHED)
-        self.pub_report = self.create_publisher(DiagnosticStatus, 'shift_report', LATCHED)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS) \
+        # Every QoS event handler is one more entity the executor scans on each wake-up
+        # (500-1000 times a second): go without the default ones (they only log). A
+        # best-effort volatile subscription is compatible with every publisher anyway.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        quiet_sub = SubscriptionEventCallbacks(use_default_callbacks=False)
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', JOINT_QOS,
+                                                event_callbacks=quiet)
+        self.pub_phase = self.create_publisher(String, 'phase', LATCHED, event_callbacks=quiet)
+        self.pub_report = self.create_publisher(DiagnosticStatus, 'shift_report', LATCHED,
+                                                event_callbacks=quiet)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
+                                              event_callbacks=quiet)
+        self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS,
+                                               event_callbacks=quiet) \
             if self.values['clock.publish'] else None
-        self.create_subscription(Float64, 'shift_force', self._on_force, COMMAND_QOS)
-        self.create_subscription(Float64, 'sleeve_velocity', self._on_velocity, COMMAND_QOS)
+        self.create_subscription(Float64, 'shift_force', self._on_force, COMMAND_QOS,
+                                 event_callbacks=quiet_sub)
+        self.create_subscription(Float64, 'sleeve_velocity', self._on_velocity, COMMAND_QOS,
+                                 event_callbacks=quiet_sub)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
         self.joint_msg = JointState(name=list(core.JOINT_NAMES))
@@ -142,8 +155,10 @@ class TwinNode(Node):
                                         clock=self.steady)
 
     # -- commands ---------------------------------------------------------------
-    def _now_s(self) -> float:
-        return self.steady.now().nanoseconds * 1e-9
+    @staticmethod
+    def _now_s() -> float:
+        # CLOCK_MONOTONIC, the clock of the steady timer, without a Time object per call.
+        return time.monotonic()
 
     def _on_force(self, msg: Float64) -> None:
         self._offer('force', msg.data)
@@ -164,7 +179,9 @@ class TwinNode(Node):
             self._publish_clock()
             return
         force, velocity = self.commands.current(now)
-        command = Command(knob_force_n=force, sleeve_velocity_m_s=velocity)
+        command = self._command
+        if (force, velocity) != (command.knob_force_n, command.sleeve_velocity_m_s):
+            command = self._command = Command(knob_force_n=force, sleeve_velocity_m_s=velocity)
         if self.scheduler is None:
             deadline = now + FAST_BUDGET_S
             while self.sync.status == 'running' and self._now_s() < deadline:
@@ -200,7 +217,8 @@ class TwinNode(Node):
                 break
         self.sim_ns += self.period_ns
         msg = self.joint_msg
-        msg.header.stamp = _stamp(self.sim_ns)
+        stamp = msg.header.stamp
+        stamp.sec, stamp.nanosec = divmod(self.sim_ns, 1_000_000_000)
         msg.position, msg.velocity, msg.effort = core.joint_arrays(result.state, result.forces)
         self.pub_joints.publish(msg)
 

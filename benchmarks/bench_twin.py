@@ -1,0 +1,238 @@
+"""
+Benchmark synchro_twin on the live graph (figures, not assertions).
+
+Prints, measured side by side in one run:
+
+- real-time factor achieved over 30 s (simulated stamp span / wall span at the probe);
+- p50/p99 joint_states inter-arrival interval at 500 Hz and 1 kHz;
+- CPU share of one core of the twin at 1 kHz and of a bare rclpy node publishing the
+  same 5-joint JointState at 1 kHz from a steady timer (and their ratio);
+- command-to-effect latency from another process: publish a knob force, wait for the
+  first joint_states whose sleeve effort shows it (rigid linkage), p50/p99.
+
+Run: ``AMENT_PREFIX_PATH=.venv ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=85
+.venv/bin/python benchmarks/bench_twin.py [--rtf-duration 30] [--window 10]``.
+"""
+
+import argparse
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from typing import Dict, List, Optional
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+JOINTS = ['clutch_gear', 'synchro_ring', 'sleeve', 'output_shaft', 'driveline']
+
+
+def start(cmd: List[str]) -> subprocess.Popen:
+    """Start a child in its own process group."""
+    return subprocess.Popen(cmd, env=dict(os.environ), start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """SIGINT, then SIGKILL."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def twin_cmd(namespace: str, *params: str) -> List[str]:
+    """Return the command line of a twin in ``namespace``."""
+    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
+           '-r', f'__ns:={namespace}']
+    for p in params:
+        cmd += ['-p', p]
+    return cmd
+
+
+def cpu_s(pid: int) -> float:
+    """Return user + system CPU seconds of a process (Linux /proc)."""
+    with open(f'/proc/{pid}/stat') as stat:
+        fields = stat.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def percentile(values: List[float], q: float) -> float:
+    """Return the q-quantile (0..1) of values, nearest rank."""
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, max(0, int(round(q * (len(ordered) - 1)))))]
+
+
+class Probe:
+    """Subscriber and command publisher in a private context."""
+
+    def __init__(self, topic: str, command_topic: Optional[str] = None) -> None:
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node('bench_probe', context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.samples: List[tuple] = []
+        self.node.create_subscription(JointState, topic, self._on_msg, 100)
+        self.pub = self.node.create_publisher(Float64, command_topic, 10) \
+            if command_topic else None
+
+    def _on_msg(self, msg: JointState) -> None:
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        effort = msg.effort[2] if len(msg.effort) > 2 else 0.0
+        self.samples.append((time.perf_counter(), stamp, effort))
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.perf_counter() + seconds
+        while time.perf_counter() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def wait_first(self, timeout: float = 20.0) -> None:
+        end = time.perf_counter() + timeout
+        while not self.samples and time.perf_counter() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+        if not self.samples:
+            raise RuntimeError('no joint_states received')
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def measure_stream(cmd: List[str], topic: str, window_s: float, warmup_s: float = 2.0
+                   ) -> Dict[str, float]:
+    """Run a publisher process; measure intervals, simulated rate and its CPU share."""
+    proc = start(cmd)
+    probe = Probe(topic)
+    try:
+        probe.wait_first()
+        probe.spin_for(warmup_s)
+        first = len(probe.samples)
+        c0, w0 = cpu_s(proc.pid), time.perf_counter()
+        probe.spin_for(window_s)
+        c1, w1 = cpu_s(proc.pid), time.perf_counter()
+        window = probe.samples[first:]
+    finally:
+        probe.close()
+        stop(proc)
+    arrivals = [w for w, _, _ in window]
+    intervals = [b - a for a, b in zip(arrivals, arrivals[1:])]
+    wall = arrivals[-1] - arrivals[0]
+    return {'rate_hz': (len(window) - 1) / wall,
+            'rtf': (window[-1][1] - window[0][1]) / wall,
+            'p50_ms': percentile(intervals, 0.5) * 1e3,
+            'p99_ms': percentile(intervals, 0.99) * 1e3,
+            'max_ms': max(intervals) * 1e3,
+            'cpu': (c1 - c0) / (w1 - w0)}
+
+
+def measure_latency(samples: int, rate_hz: float) -> Dict[str, float]:
+    """Command-to-effect latency from this process to the twin and back [ms]."""
+    proc = start(twin_cmd('/bench_lat', f'publish_rate_hz:={rate_hz}',
+                          'model.linkage.stiffness_n_per_m:=0.0', 'command_timeout_s:=0.0'))
+    probe = Probe('/bench_lat/joint_states', '/bench_lat/shift_force')
+    latencies = []
+    try:
+        probe.wait_first()
+        while probe.node.count_subscribers('/bench_lat/shift_force') == 0:
+            probe.spin_for(0.05)
+        probe.spin_for(1.0)
+        sign = 1.0
+        for _ in range(samples):
+            sign = -sign
+            start_n = len(probe.samples)
+            t0 = time.perf_counter()
+            probe.pub.publish(Float64(data=2.0 * sign))   # below the neutral holding force
+            end = t0 + 1.0
+            while time.perf_counter() < end:
+                probe.executor.spin_once(timeout_sec=0.001)
+                hit = next((w for w, _, e in probe.samples[start_n:] if e * sign > 1.0), None)
+                if hit is not None:
+                    latencies.append(hit - t0)
+                    break
+            probe.spin_for(0.03)
+    finally:
+        probe.close()
+        stop(proc)
+    return {'n': len(latencies), 'p50_ms': percentile(latencies, 0.5) * 1e3,
+            'p99_ms': percentile(latencies, 0.99) * 1e3, 'max_ms': max(latencies) * 1e3}
+
+
+def bare_publisher(rate_hz: float) -> int:
+    """Publish a 5-joint JointState at ``rate_hz`` from a steady timer (the baseline)."""
+    rclpy.init()
+    node = rclpy.create_node('bare_publisher')
+    pub = node.create_publisher(JointState, '/bench_bare/joint_states', 10)
+    msg = JointState(name=list(JOINTS))
+    steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def tick() -> None:
+        ns = time.time_ns()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 10 ** 9, ns % 10 ** 9
+        msg.position = [0.1, 0.2, 0.3, 0.4, 0.5]
+        msg.velocity = [1.0, 2.0, 3.0, 4.0, 5.0]
+        msg.effort = [0.0, 0.0, 0.0, 0.0, 0.0]
+        pub.publish(msg)
+
+    node.create_timer(1.0 / rate_hz, tick, clock=steady)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def main() -> int:
+    """Run every measurement and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--rtf-duration', type=float, default=30.0)
+    parser.add_argument('--window', type=float, default=10.0)
+    parser.add_argument('--latency-samples', type=int, default=200)
+    parser.add_argument('--bare-publisher', type=float, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.bare_publisher:
+        return bare_publisher(args.bare_publisher)
+    print(f'synchro_twin benchmark (ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}, '
+          f'{os.cpu_count()} CPUs)', flush=True)
+    r = measure_stream(twin_cmd('/bench500', 'publish_rate_hz:=500'), '/bench500/joint_states',
+                       args.rtf_duration)
+    print(f'real-time factor over {args.rtf_duration:g} s at 500 Hz: {r["rtf"]:.4f} '
+          f'(goal 1.00 +- 0.01); rate {r["rate_hz"]:.1f} Hz', flush=True)
+    print(f'500 Hz publish interval: p50 {r["p50_ms"]:.3f} ms, p99 {r["p99_ms"]:.3f} ms, '
+          f'max {r["max_ms"]:.1f} ms; twin CPU {100 * r["cpu"]:.1f} % of a core', flush=True)
+    twin = measure_stream(twin_cmd('/bench1k', 'publish_rate_hz:=1000'),
+                          '/bench1k/joint_states', args.window)
+    print(f'1 kHz publish interval: p50 {twin["p50_ms"]:.3f} ms, p99 {twin["p99_ms"]:.3f} ms, '
+          f'max {twin["max_ms"]:.1f} ms; rate {twin["rate_hz"]:.1f} Hz, rtf {twin["rtf"]:.4f}',
+          flush=True)
+    bare = measure_stream([sys.executable, os.path.abspath(__file__), '--bare-publisher',
+                           '1000'], '/bench_bare/joint_states', args.window)
+    print(f'CPU at 1 kHz: twin {100 * twin["cpu"]:.1f} %, bare JointState publisher '
+          f'{100 * bare["cpu"]:.1f} % of a core; ratio {twin["cpu"] / bare["cpu"]:.2f}x '
+          f'(goal <= 1.5x); bare p50 {bare["p50_ms"]:.3f} ms, p99 {bare["p99_ms"]:.3f} ms',
+          flush=True)
+    lat = measure_latency(args.latency_samples, 1000.0)
+    print(f'command-to-effect latency at 1 kHz ({lat["n"]} samples): p50 {lat["p50_ms"]:.2f} '
+          f'ms, p99 {lat["p99_ms"]:.2f} ms, max {lat["max_ms"]:.1f} ms', flush=True)
+    if statistics.fmean([r['rtf'], twin['rtf']]) < 0.99:
+        print('note: the twin fell behind real time on this machine', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
