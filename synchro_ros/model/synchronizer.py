@@ -99,6 +99,7 @@ class Synchronizer(Dynamics, Transitions):
         self._events: List[PhaseEvent] = []
         self._report = None
         self.substeps = 0
+        self._settled = False
         self._eval(self.y)
 
     def step(self, dt_s: float, command: Command = Command()) -> StepResult:
@@ -120,6 +121,7 @@ class Synchronizer(Dynamics, Transitions):
         self.knob_force_n = float(command.knob_force_n)
         self.sleeve_velocity_cmd = float(command.sleeve_velocity_m_s)
         self._events, self._report = [], None
+        self._settled = False      # a new command: guards must be checked again
         t_end = self.t + dt_s
         start = self.substeps
         try:
@@ -168,30 +170,37 @@ class Synchronizer(Dynamics, Transitions):
 
     # ---------------------------------------------------------------- stepping
     def _substep(self, t_end: float) -> None:
-        self._fire_instant()
-        if self.status != 'running':
-            return
+        # Guards are known to be <= 0 after a substep that crossed none ("settled"),
+        # under the same command and modes; then the end state's derivative is reused
+        # as the next first RK4 stage.
+        if not self._settled:
+            self._fire_instant()
+            if self.status != 'running':
+                return
         h_max = self.p.numerics.contact_step_s if self.phase in _CONTACT_PHASES else \
             self.p.numerics.max_step_s
         h = min(t_end - self.t, h_max)
-        y0 = list(self.y)
+        y0 = self.y
         y1 = self._rk4(y0, h)
         hit = self._first_crossing(y0, y1, h)
         if hit is not None:
             h, y1, handler = hit
+            self._eval(y1)
         self.y = y1
         self.t += h
         self.substeps += 1
-        self._eval(y1)
-        self._after_substep(h)
+        moved = self._after_substep(h)
+        self._settled = hit is None and not moved
         if hit is not None:
             handler(self)
             self._eval(self.y)
         if not all(map(math.isfinite, self.y)):
             self._fail(f'non-finite state at t = {self.t:.6f} s in phase {self.phase.public_name}')
 
-    def _rk4(self, y: List[float], h: float) -> List[float]:
-        k1 = self._rhs(y)
+    def _rk4(self, y: List[float], h: float, k1: Optional[List[float]] = None) -> List[float]:
+        if k1 is None:
+            k1 = self._dy if self._settled and self._dy_at is y else self._rhs(y)
+        self._k1 = k1
         k2 = self._rhs([a + 0.5 * h * b for a, b in zip(y, k1)])
         k3 = self._rhs([a + 0.5 * h * b for a, b in zip(y, k2)])
         k4 = self._rhs([a + h * b for a, b in zip(y, k3)])
@@ -208,24 +217,40 @@ class Synchronizer(Dynamics, Transitions):
         crossed = [i for i, g in enumerate(g1) if g > 0.0]
         if not crossed:
             return None
-        events = EVENTS[self.phase]
-        tol = self.p.numerics.event_tolerance_s
+        k1 = self._k1
+        g0 = self._guards(y0)
         best = None
         for i in crossed:
-            lo, hi, y_hi = 0.0, h, y1
+            hi, y_hi, g_hi = h, y1, g1[i]
             if best is not None:
                 hi, y_hi = best[0], best[1]
-                if self._guards(y_hi)[i] <= 0.0:
+                g_hi = self._guards(y_hi)[i]
+                if g_hi <= 0.0:
                     continue
-            while hi - lo > tol:
-                mid = 0.5 * (lo + hi)
-                y_mid = self._rk4(y0, mid)
-                if self._guards(y_mid)[i] > 0.0:
-                    hi, y_hi = mid, y_mid
-                else:
-                    lo = mid
-            best = (hi, y_hi, events[i][2])
+            hi, y_hi = self._locate(y0, k1, i, min(g0[i], 0.0), hi, y_hi, g_hi)
+            best = (hi, y_hi, EVENTS[self.phase][i][2])
         return best
+
+    def _locate(self, y0: List[float], k1: List[float], i: int, g_lo: float, hi: float,
+                y_hi: List[float], g_hi: float):
+        """Shrink (0, hi] around the crossing of guard ``i`` (Illinois regula falsi)."""
+        tol = self.p.numerics.event_tolerance_s
+        lo, side = 0.0, 0
+        while hi - lo > tol:
+            mid = hi - g_hi * (hi - lo) / (g_hi - g_lo) if g_hi > g_lo else 0.5 * (lo + hi)
+            # Stay inside and close the bracket from both sides.
+            mid = min(max(mid, lo + 0.25 * tol), hi - 0.25 * tol)
+            y_mid = self._rk4(y0, mid, k1)
+            g = self._guards(y_mid)[i]
+            if g > 0.0:
+                hi, y_hi, g_hi = mid, y_mid, g
+                g_lo = g_lo * 0.5 if side == 1 else g_lo
+                side = 1
+            else:
+                lo, g_lo = mid, g
+                g_hi = g_hi * 0.5 if side == -1 else g_hi
+                side = -1
+        return hi, y_hi
 
     def _fire_instant(self) -> None:
         """Apply every transition whose guard is already positive (command changes)."""
@@ -237,8 +262,10 @@ class Synchronizer(Dynamics, Transitions):
             EVENTS[self.phase][fired][2](self)
         self._fail(f'transition cascade did not settle in phase {self.phase.public_name}')
 
-    def _after_substep(self, h: float) -> None:
+    def _after_substep(self, h: float) -> bool:
+        """Apply quasi-static constraints and update the report; return True if y moved."""
         y, p = self.y, self.p
+        self.tracker.update(self, h)
         if self.phase == Phase.SYNCHRONIZATION and p.ring.axial_stiffness_n_per_m > 0.0:
             # Quasi-static ring deflection moves the blocked sleeve; book its work.
             new = max(self.fs, 0.0) / p.ring.axial_stiffness_n_per_m
@@ -246,10 +273,11 @@ class Synchronizer(Dynamics, Transitions):
             y[E_IN] += 0.5 * p.ring.axial_stiffness_n_per_m * (new + old) * (new - old)
             self.ring_deflection_m = new
             y[X_SL] = self.block_position_m + new
-        self.tracker.update(self, h)
+            return True
+        return False
 
     def _eval(self, y: List[float]) -> None:
-        self._rhs(y)
+        self._dy, self._dy_at = self._rhs(y), y
 
     def _fail(self, message: str) -> None:
         self.status, self.message = 'failed', message
