@@ -8,7 +8,8 @@ Prints, measured side by side in one run:
 - CPU share of one core of the twin at 1 kHz and of a bare rclpy node publishing the
   same 5-joint JointState at 1 kHz from a steady timer (and their ratio);
 - command-to-effect latency from another process: publish a knob force, wait for the
-  first joint_states whose sleeve effort shows it (rigid linkage), p50/p99.
+  first joint_states whose sleeve effort shows it (rigid linkage), p50/p99;
+- the real-time factor while another process floods ``shift_force``.
 
 Run: ``AMENT_PREFIX_PATH=.venv ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=85
 .venv/bin/python benchmarks/bench_twin.py [--rtf-duration 30] [--window 10]``.
@@ -167,6 +168,31 @@ def measure_latency(samples: int, rate_hz: float) -> Dict[str, float]:
             'p99_ms': percentile(latencies, 0.99) * 1e3, 'max_ms': max(latencies) * 1e3}
 
 
+def measure_burst(window_s: float, force_n: float = 5.0) -> Dict[str, float]:
+    """Real-time factor of a 500 Hz twin while this process floods shift_force."""
+    proc = start(twin_cmd('/bench_burst', 'publish_rate_hz:=500'))
+    probe = Probe('/bench_burst/joint_states', '/bench_burst/shift_force')
+    try:
+        probe.wait_first()
+        probe.spin_for(1.0)
+        first, sent = len(probe.samples), 0
+        t0 = time.perf_counter()
+        msg = Float64(data=force_n)   # below the neutral holding force: no shift starts
+        while time.perf_counter() - t0 < window_s:
+            for _ in range(50):
+                probe.pub.publish(msg)
+            sent += 50
+            probe.executor.spin_once(timeout_sec=0.0)
+        wall = time.perf_counter() - t0
+        probe.spin_for(0.2)
+        window = probe.samples[first:]
+    finally:
+        probe.close()
+        stop(proc)
+    return {'rate': sent / wall,
+            'rtf': (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])}
+
+
 def bare_publisher(rate_hz: float) -> int:
     """Publish a 5-joint JointState at ``rate_hz`` from a steady timer (the baseline)."""
     rclpy.init()
@@ -229,6 +255,9 @@ def main() -> int:
     lat = measure_latency(args.latency_samples, 1000.0)
     print(f'command-to-effect latency at 1 kHz ({lat["n"]} samples): p50 {lat["p50_ms"]:.2f} '
           f'ms, p99 {lat["p99_ms"]:.2f} ms, max {lat["max_ms"]:.1f} ms', flush=True)
+    burst = measure_burst(args.window)
+    print(f'command burst of {burst["rate"]:.0f} commands/s from another process: twin '
+          f'real-time factor {burst["rtf"]:.4f}', flush=True)
     if statistics.fmean([r['rtf'], twin['rtf']]) < 0.99:
         print('note: the twin fell behind real time on this machine', flush=True)
     return 0
