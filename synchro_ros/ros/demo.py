@@ -71,9 +71,16 @@ def newest_session(directory: Path, since: float) -> Optional[Path]:
     return max(files, key=lambda f: f.stat().st_mtime) if files else None
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the demo; return the exit code of ``synchro_shift``."""
     args = build_parser().parse_args(argv)
+    # Also when started with SIGINT ignored (a background job of a script), and on SIGTERM.
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     env = demo_env()
     out_dir = Path(args.output_dir).resolve()
     twin_cmd: List[str] = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
