@@ -7,6 +7,7 @@ Each test module uses its own namespaces; the domain comes from the environment
 
 import math
 import os
+import pathlib
 import signal
 import subprocess
 import sys
@@ -140,8 +141,14 @@ class Probe:
 
 
 @pytest.fixture(scope='module')
-def twin():
-    proc = start_twin('/tg1', 'publish_rate_hz:=250', 'command_timeout_s:=0.3')
+def sessions(tmp_path_factory):
+    return tmp_path_factory.mktemp('sessions')
+
+
+@pytest.fixture(scope='module')
+def twin(sessions):
+    proc = start_twin('/tg1', 'publish_rate_hz:=250', 'command_timeout_s:=0.3',
+                      f'recording.directory:={sessions}')
     probe = Probe('/tg1')
     try:
         probe.wait_ready()
@@ -231,6 +238,27 @@ def test_pause_freezes_and_reset_returns_to_neutral(twin: Probe) -> None:
     assert response.success and 'neutral' in response.message
     assert twin.spin_until(lambda: twin.phases[-1] == 'neutral', 5.0)
     assert twin.spin_until(lambda: abs(twin.joints[-1][2].position[2]) < 1e-4, 5.0)
+
+
+def test_recording_services_write_a_session_that_re_simulates(twin: Probe, sessions) -> None:
+    from rosbags.highlevel import AnyReader
+    from synchro_ros.io.resimulate import resimulate
+    start = twin.call(Trigger, 'start_recording', Trigger.Request())
+    assert start.success, start.message
+    path = start.message
+    assert path.startswith(str(sessions)) and path.endswith('.mcap')
+    assert twin.call(Trigger, 'reset', Trigger.Request()).success
+    twin.reports.clear()
+    twin.push(70.0, 10.0, until=lambda: twin.reports)
+    assert twin.spin_until(lambda: twin.diag()['recording'] == 'recording', 3.0)
+    stop = twin.call(Trigger, 'stop_recording', Trigger.Request())
+    assert stop.success and stop.message == path
+    with AnyReader([pathlib.Path(path)]) as reader:
+        topics = {c.topic for c in reader.connections}
+        assert {'/tg1/joint_states', '/tg1/phase', '/tg1/shift_report'} <= topics
+    result = resimulate(pathlib.Path(path))
+    assert result.steps > 100 and result.reports_compared == 1
+    assert result.failures(rtol=1e-9, atol=1e-9) == []
 
 
 def test_clock_mode_drives_use_sim_time_clients() -> None:

@@ -101,6 +101,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             code = 2
         finally:
             stop_process(shift)
+        if not args.no_record:
+            time.sleep(1.2)   # the session then holds a /diagnostics message (1 Hz) too
     except KeyboardInterrupt:
         print('demo: interrupted, stopping the twin', file=sys.stderr)
         code = 130

@@ -80,7 +80,10 @@ class TwinNode(Node):
         self.commands = core.CommandFilter()
         self._command = Command()
         self._apply_command_limits()
-        self.sim_ns = time.time_ns()  # simulated time starts at the wall time of start
+        # Simulated time is its own timeline from 0 (as in other simulators): exact to
+        # the nanosecond in stamps and re-simulation keys; /clock carries it.
+        self.sim_ns = 0
+        self.model_epoch_ns = 0  # simulated time of the last reset
         self.paused = False
         self.pending_reset = False
         self.shifts = 0
@@ -203,7 +206,11 @@ class TwinNode(Node):
     def _advance(self, command: Command) -> None:
         """Step the model by one publish period and publish the result."""
         dt = self.period_ns * 1e-9 / self.substeps
+        recording = self.recording.active
         for _ in range(self.substeps):
+            if recording:
+                self.recording.note_step(self.model_epoch_ns * 1e-9 + self.sync.t, dt,
+                                         command.knob_force_n, command.sleeve_velocity_m_s)
             result = self.sync.step(dt, command)
             for event in result.events:
                 self.get_logger().debug(
@@ -251,8 +258,10 @@ class TwinNode(Node):
         """
         self.model_params, self.initial = tp.build_model(self.values)
         self.sync = self._new_model()
+        self.model_epoch_ns = self.sim_ns
         self.commands.clear()
         self.pending_reset = False
+        self.recording.note_config()
         self._publish_phase(self.sync.phase)
         return (f'reset to neutral: input {self.initial.input_speed_rad_s:g} rad/s, output '
                 f'{self.initial.output_speed_rad_s:g} rad/s')

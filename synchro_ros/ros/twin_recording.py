@@ -14,6 +14,7 @@ from typing import Any, Callable, Optional
 from diagnostic_msgs.msg import DiagnosticStatus
 from std_srvs.srv import Trigger
 from synchro_ros.errors import SynchroError
+from synchro_ros.io import twin_session
 from synchro_ros.io.session_writer import session_metadata, WriterConfig
 from synchro_ros.ros.record_node import SessionRecorder
 
@@ -72,11 +73,70 @@ class TwinRecording:
             self._recorder = SessionRecorder(
                 self._node, config, topics=list(values['recording.topics']),
                 metadata={'synchro_ros': self.metadata()}, time_source_ns=self._sim_time_ns)
-            return str(self._recorder.start())
+            path = self._recorder.start()
+            self._add_own_channels()
+            return str(path)
         except SynchroError as err:
             self._error = f'recording failed: {err}'
             self._node.get_logger().error(self._error)
             return self._error
+
+    @property
+    def active(self) -> bool:
+        """Return True while a session file is being written."""
+        return self._recorder is not None and self._recorder.state == 'recording'
+
+    def note_config(self) -> None:
+        """Write the model configuration in force (at start of recording and every reset)."""
+        if not self.active:
+            return
+        node = self._node
+        mesh = node.values['mesh_angle_rad']
+        self._write(self._config_topic, twin_session.encode_config(
+            node.model_params, node.initial, None if math.isnan(mesh) else mesh,
+            node.values['seed'], node.values['actuation.mode'], node.model_epoch_ns * 1e-9))
+
+    def note_step(self, t_start_s: float, dt_s: float, knob_force_n: float,
+                  sleeve_velocity_m_s: float) -> None:
+        """
+        Write one model step as the model received it (for re-simulation).
+
+        :param t_start_s: simulated time at the start of the step [s].
+        :param dt_s: the step [s].
+        :param knob_force_n: knob force applied [N].
+        :param sleeve_velocity_m_s: sleeve velocity applied [m/s].
+        """
+        if not self.active:
+            return
+        self._write(self._command_topic, twin_session.encode_command(
+            t_start_s, dt_s, knob_force_n, sleeve_velocity_m_s))
+
+    def _add_own_channels(self) -> None:
+        """Register model_config and applied_command, which are not on the graph."""
+        fqn = self._node.get_fully_qualified_name()
+        self._config_topic = twin_session.config_topic(fqn)
+        self._command_topic = twin_session.command_topic(fqn)
+        writer = self._writer()
+        writer.add_topic(self._config_topic, twin_session.CONFIG_TYPE, twin_session.CONFIG_QOS)
+        writer.add_topic(self._command_topic, twin_session.COMMAND_TYPE,
+                         twin_session.COMMAND_QOS)
+        self.note_config()
+
+    def _writer(self) -> Any:
+        # SessionRecorder has no public way to add a channel of the node's own; its
+        # writer and lock are used directly (asked for a public method in the report).
+        return self._recorder._writer
+
+    def _write(self, topic: str, data: bytes) -> None:
+        if not self.active:
+            return
+        try:
+            with self._recorder._lock:
+                self._writer().add_message(topic, data, self._sim_time_ns())
+        except SynchroError as err:
+            self._error = f'recording failed: {err}'
+            self._node.get_logger().error(self._error)
+            self._recorder.stop()
 
     def stop(self) -> str:
         """
