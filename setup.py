@@ -31,6 +31,8 @@ CONSOLE_SCRIPTS = [
     'synchro_info = synchro_ros.cli.info:main',
     'synchro_twin = synchro_ros.ros.twin_node:main',
     'synchro_shift = synchro_ros.ros.shift_node:main',
+    'synchro_plot = synchro_ros.cli.plot:main',
+    'synchro_study = synchro_ros.cli.study:main',
 ]
 
 

@@ -1,9 +1,12 @@
 """
-``synchro_sim``: simulate one shift offline, without a ROS graph.
+``synchro_sim``: simulate one shift offline, without a ROS graph; sweeps; Monte Carlo.
 
 Prints the shift report (``--json``: one JSON object and nothing else on stdout) and
-optionally writes the time series to CSV.  Bad keys or values end the program with
-one line on stderr and exit code 2.
+optionally writes the time series to CSV and the shift diagram to PNG.  Bad keys or
+values end the program with one line on stderr and exit code 2.
+
+``synchro_sim sweep ...`` and ``synchro_sim montecarlo ...`` run batches of shifts
+(:mod:`synchro_ros.cli.sim_batch`).
 """
 
 import argparse
@@ -11,7 +14,7 @@ import csv
 import json
 import math
 import sys
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.io.config import load_preset, Preset
@@ -30,7 +33,18 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of one shift."""
     ap = _Parser(prog='synchro_sim', description='Simulate one synchronizer shift offline '
-                 'and print its shift report.')
+                 'and print its shift report. Batches: "synchro_sim sweep --help", '
+                 '"synchro_sim montecarlo --help".')
+    add_shift_options(ap)
+    ap.add_argument('--json', action='store_true', help='print only the report as JSON')
+    ap.add_argument('--csv', metavar='FILE', help='write the time series to FILE')
+    ap.add_argument('--plot', metavar='FILE',
+                    help='draw the shift diagram to FILE (PNG; needs matplotlib)')
+    return ap
+
+
+def add_shift_options(ap: argparse.ArgumentParser) -> None:
+    """Add the options that describe one shift (shared with sweeps and Monte Carlo)."""
     src = ap.add_mutually_exclusive_group()
     src.add_argument('--preset', default='passenger_car',
                      help='passenger_car (default) or heavy_truck')
@@ -55,9 +69,6 @@ def build_parser() -> argparse.ArgumentParser:
                     help='longest simulated time [s]')
     ap.add_argument('--sample', type=float, default=1e-3, metavar='S',
                     help='output sample period [s]')
-    ap.add_argument('--json', action='store_true', help='print only the report as JSON')
-    ap.add_argument('--csv', metavar='FILE', help='write the time series to FILE')
-    return ap
 
 
 def parse_overrides(items: Sequence[str]) -> Dict[str, str]:
@@ -75,9 +86,9 @@ def parse_overrides(items: Sequence[str]) -> Dict[str, str]:
     return out
 
 
-def run_shift(args: argparse.Namespace) -> SimulationResult:
+def shift_setup(args: argparse.Namespace) -> Tuple[Preset, InitialState, float]:
     """
-    Simulate the shift the options describe.
+    Return the preset (with ``--set``), the initial speeds and the knob force.
 
     :raises ConfigError: for bad parameters or options
     """
@@ -91,6 +102,16 @@ def run_shift(args: argparse.Namespace) -> SimulationResult:
     if args.duration <= 0 or not 0 < args.sample <= args.duration:
         raise ConfigError(f'--duration = {args.duration} s and --sample = {args.sample} s '
                           'must satisfy 0 < sample <= duration')
+    return preset, initial, force
+
+
+def run_shift(args: argparse.Namespace) -> SimulationResult:
+    """
+    Simulate the shift the options describe.
+
+    :raises ConfigError: for bad parameters or options
+    """
+    preset, initial, force = shift_setup(args)
     if args.actuation == 'velocity':
         profile = VelocityProfile(args.sleeve_velocity)
     elif args.profile == 'step':
@@ -145,12 +166,20 @@ def format_report(report: Dict[str, Any], events: List[Any]) -> str:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Run ``synchro_sim``; return the exit status."""
+    """Run ``synchro_sim`` (one shift, or ``sweep`` / ``montecarlo``); return the status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ('sweep', 'montecarlo'):
+        from synchro_ros.cli import sim_batch
+        return sim_batch.main(argv[0], argv[1:])
     args = build_parser().parse_args(argv)
     try:
         result = run_shift(args)
         if args.csv:
             write_csv(args.csv, result)
+        if args.plot:
+            from synchro_ros.plotting import diagram
+            diagram.save(diagram.from_result(result, title_prefix=args.model or args.preset),
+                         args.plot)
     except SynchroError as err:
         print(f'synchro_sim: error: {err}', file=sys.stderr)
         return 2

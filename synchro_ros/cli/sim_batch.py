@@ -1,0 +1,169 @@
+"""
+``synchro_sim sweep`` and ``synchro_sim montecarlo``: batches of shifts.
+
+Both take the single-shift options of ``synchro_sim``, print a table (``--json``: one
+object ``{"runs": [...], "summary": {...}}`` and nothing else on stdout), and write
+``--csv`` (one row per run). A progress bar goes to stderr when it is a terminal.
+Ctrl-C stops the batch, writes what finished and exits with status 130.
+"""
+
+import argparse
+import sys
+from typing import Any, Dict, List, Optional, Sequence
+
+from synchro_ros.cli.sim import _Parser, add_shift_options, shift_setup
+from synchro_ros.errors import ConfigError, SynchroError
+from synchro_ros.studies import batch_runs
+from synchro_ros.studies.batch_runs import BaseRun, BatchInterrupted, RunOptions
+
+TABLE_KEYS = ('status', 'mesh_situation', 'sync_time_s', 'shift_time_s',
+              'second_bump_peak_n', 'cone_friction_work_j')
+SUMMARY_KEYS = ('sync_time_s', 'shift_time_s', 'delta_omega_at_sync_start_rad_s',
+                'peak_sleeve_force_n', 'second_bump_peak_n', 'second_bump_ratio',
+                'cone_friction_work_j', 'specific_friction_work_j_mm2',
+                'ring_temperature_rise_k', 'energy_balance_error')
+
+
+def build_parser(command: str) -> argparse.ArgumentParser:
+    """Return the parser of ``synchro_sim sweep`` or ``synchro_sim montecarlo``."""
+    if command == 'sweep':
+        ap = _Parser(prog='synchro_sim sweep', description='Simulate one shift per value '
+                     'of a model parameter or run option and tabulate the reports.')
+        ap.add_argument('--param', required=True, metavar='KEY',
+                        help='model.<group>.<name>, or one of '
+                        + ', '.join(batch_runs.RUN_OPTIONS)
+                        + ' (delta_omega: input speed = output speed + value)')
+        ap.add_argument('--values', required=True, metavar='V1,V2,...',
+                        help='comma-separated values, or START:STOP:COUNT')
+        ap.add_argument('--plot', metavar='FILE',
+                        help='draw report figures against the values to FILE (PNG)')
+        ap.add_argument('--metric', action='append', default=[], metavar='KEY',
+                        help='report key to plot (repeatable; default four main figures)')
+    else:
+        ap = _Parser(prog='synchro_sim montecarlo', description='Simulate N shifts with a '
+                     'random mesh angle each (and scattered parameters) and summarise.')
+        ap.add_argument('--runs', type=int, required=True, metavar='N')
+        ap.add_argument('--vary', action='append', default=[], metavar='KEY=REL',
+                        help='scatter a parameter or run option by a relative normal '
+                        'sigma, e.g. model.cone.friction_coefficient=0.1 (repeatable)')
+    add_shift_options(ap)
+    ap.add_argument('--json', action='store_true',
+                    help='print only {"runs": [...], "summary": {...}} as JSON')
+    ap.add_argument('--csv', metavar='FILE', help='write one row per run to FILE')
+    return ap
+
+
+def _options(args: argparse.Namespace) -> RunOptions:
+    return RunOptions(profile=args.profile, ramp_rate_n_per_s=args.ramp_rate,
+                      duration_s=args.duration, sample_s=args.sample,
+                      actuation_mode=args.actuation,
+                      sleeve_velocity_m_s=args.sleeve_velocity)
+
+
+def _parse_vary(items: Sequence[str]) -> Dict[str, float]:
+    out = {}
+    for item in items:
+        key, sep, rel = item.partition('=')
+        try:
+            out[key.strip()] = float(rel)
+        except ValueError:
+            raise ConfigError(f'--vary {item!r} is not KEY=REL') from None
+        if not sep:
+            raise ConfigError(f'--vary {item!r} is not KEY=REL')
+    return out
+
+
+def build_specs(command: str, args: argparse.Namespace) -> List[batch_runs.RunSpec]:
+    """
+    Return the runs the options describe.
+
+    :raises ConfigError: for bad parameters, keys or values
+    """
+    preset, initial, force = shift_setup(args)
+    base = BaseRun(preset.params, initial, force, args.mesh_angle, args.seed)
+    if command == 'sweep':
+        batch_runs.check_key(args.param)
+        return batch_runs.sweep_specs(base, args.param, batch_runs.parse_values(args.values))
+    if args.runs > 1_000_000:
+        raise ConfigError(f'--runs = {args.runs} is more than 1000000')
+    return batch_runs.montecarlo_specs(base, args.runs, args.seed, _parse_vary(args.vary))
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return '-' if value is None else str(value)
+
+
+def format_table(recs: Sequence[Dict[str, Any]], key: Optional[str]) -> str:
+    """Return one aligned line per run: its swept value and the main figures."""
+    columns = ['run'] + ([key] if key else []) + list(TABLE_KEYS)
+    rows = [columns] + [[_fmt(rec.get(c)) for c in columns] for rec in recs]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(columns))]
+    return '\n'.join('  '.join(cell.rjust(w) for cell, w in zip(row, widths)) for row in rows)
+
+
+def format_summary(summary: Dict[str, Any]) -> str:
+    """Return the Monte Carlo statistics of the main figures as aligned lines."""
+    stats = summary['statistics']
+    lines = [f'runs {summary["runs"]}: '
+             + ', '.join(f'{k} {v}' for k, v in sorted(summary['status'].items())),
+             'mesh situations: '
+             + ', '.join(f'{k} {v}' for k, v in sorted(summary['mesh_situation'].items()))]
+    width = max(len(k) for k in SUMMARY_KEYS)
+    lines.append(f'{"key":<{width}}  ' + '  '.join(f'{s:>11}' for s in batch_runs.STAT_NAMES))
+    for key in SUMMARY_KEYS:
+        if key in stats:
+            lines.append(f'{key:<{width}}  ' + '  '.join(
+                f'{stats[key][s]:>11.5g}' for s in batch_runs.STAT_NAMES))
+    return '\n'.join(lines)
+
+
+def _emit(command: str, args: argparse.Namespace, specs: List[batch_runs.RunSpec],
+          reports: List[batch_runs.Report], engine: str) -> None:
+    recs = batch_runs.records(specs[:len(reports)], reports)
+    summary = batch_runs.summarize(recs)
+    if args.csv:
+        batch_runs.write_csv(args.csv, recs)
+    if command == 'sweep' and args.plot and recs:
+        from synchro_ros.plotting import sweep_plot
+        sweep_plot.save(recs, args.param, args.metric or None, args.plot)
+    if args.json:
+        print(batch_runs.to_json(recs, summary, engine=engine, requested_runs=len(specs),
+                                 interrupted=len(reports) < len(specs)))
+    elif command == 'sweep':
+        print(format_table(recs, args.param))
+    else:
+        print(format_summary(summary))
+
+
+def main(command: str, argv: Sequence[str]) -> int:
+    """Run a sweep or a Monte Carlo batch; return the exit status."""
+    args = build_parser(command).parse_args(argv)
+    prog = f'synchro_sim {command}'
+    try:
+        specs = build_specs(command, args)
+        options = _options(args)
+    except SynchroError as err:
+        print(f'{prog}: error: {err}', file=sys.stderr)
+        return 2
+    bar = batch_runs.ProgressBar(sys.stderr)
+    engine = batch_runs.engine_name(options)
+    status = 0
+    try:
+        try:
+            reports = batch_runs.run_many(specs, options, progress=bar)
+        except BatchInterrupted as stop:
+            bar.close()
+            reports, status = stop.reports, 130
+        _emit(command, args, specs, reports, engine)
+    except SynchroError as err:
+        print(f'{prog}: error: {err}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        status = 130
+    if status == 130:
+        saved = f'; {len(reports)} written to {args.csv}' if args.csv else ''
+        print(f'{prog}: interrupted after {len(reports)} of {len(specs)} runs{saved}',
+              file=sys.stderr)
+    return status

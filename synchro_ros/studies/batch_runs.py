@@ -1,0 +1,469 @@
+"""
+Batches of shifts: run specifications, sweeps, Monte Carlo, summaries, CSV and JSON.
+
+Everything goes through :func:`run_many`, which uses the vectorized engine
+``synchro_ros.model.batch.simulate_batch`` when it is importable and the runs suit it
+(force actuation, step or ramp profile), and otherwise loops over
+:func:`synchro_ros.model.simulate`. Both get concrete mesh angles, drawn here from the
+seed, so a batch gives the same runs whichever engine computes it.
+
+No matplotlib here: the module is pure (numpy and the model).
+"""
+
+import csv
+from dataclasses import dataclass, field
+import json
+import math
+import os
+import random
+import time
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, TextIO
+
+import numpy as np
+
+from synchro_ros.errors import ConfigError
+from synchro_ros.model import (InitialState, make_profile, param_specs, REPORT_KEYS,
+                               simulate, SynchroParams, VelocityProfile)
+
+RUN_OPTIONS = ('force', 'input_speed', 'output_speed', 'mesh_angle', 'delta_omega')
+STAT_NAMES = ('mean', 'std', 'min', 'max', 'p5', 'p95')
+ENGINE_ENV = 'SYNCHRO_BATCH_ENGINE'   # 'loop' forces the single-run loop
+Report = Optional[Dict[str, Any]]
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """
+    One shift of a batch.
+
+    ``inputs`` holds the values this run varies (column name -> value), for the output.
+    """
+
+    params: SynchroParams
+    initial: InitialState
+    knob_force_n: float
+    mesh_angle_rad: float
+    inputs: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What every run of a batch shares: profile, actuation and time limits [s]."""
+
+    profile: str = 'step'
+    ramp_rate_n_per_s: float = 2000.0
+    duration_s: float = 2.0
+    sample_s: float = 1e-3
+    settle_s: float = 0.02
+    actuation_mode: str = 'force'
+    sleeve_velocity_m_s: float = 0.1
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a batch; ``reports`` holds the runs that finished, in order."""
+
+    def __init__(self, reports: List[Report]) -> None:
+        super().__init__(f'interrupted after {len(reports)} run(s)')
+        self.reports = reports
+
+
+def batch_engine() -> Optional[Callable[..., List[Report]]]:
+    """Return ``simulate_batch`` if it is importable (and not disabled), else None."""
+    if os.environ.get(ENGINE_ENV, '') == 'loop':
+        return None
+    try:
+        from synchro_ros.model.batch import simulate_batch
+    except ImportError:
+        return None
+    return simulate_batch
+
+
+def engine_name(options: RunOptions = RunOptions()) -> str:
+    """Return ``batch`` or ``loop``: the engine :func:`run_many` uses for ``options``."""
+    return 'batch' if _batch_suits(options) else 'loop'
+
+
+def _batch_suits(options: RunOptions) -> bool:
+    return (batch_engine() is not None and options.actuation_mode == 'force'
+            and options.profile in ('step', 'ramp'))
+
+
+def simulate_one(spec: RunSpec, options: RunOptions) -> Report:
+    """Simulate one run with the single-run model; return its report or None."""
+    if options.actuation_mode == 'velocity':
+        profile = VelocityProfile(options.sleeve_velocity_m_s)
+    else:
+        profile = make_profile(options.profile, spec.knob_force_n, options.ramp_rate_n_per_s)
+    result = simulate(spec.params, profile, spec.initial, spec.mesh_angle_rad, 0,
+                      options.duration_s, options.sample_s, options.settle_s,
+                      actuation_mode=options.actuation_mode)
+    return result.report if result.status == 'running' else None
+
+
+def run_many(specs: Sequence[RunSpec], options: RunOptions = RunOptions(),
+             progress: Optional[Progress] = None) -> List[Report]:
+    """
+    Simulate every run; return their reports in order (None: no report in time).
+
+    :param progress: called as ``progress(done, total)`` after each run or chunk
+    :raises BatchInterrupted: on Ctrl-C, with the reports of the finished runs
+    """
+    done: List[Report] = []
+    total = len(specs)
+    engine = batch_engine() if _batch_suits(options) else None
+    chunk = 1 if engine is None else min(256, max(16, math.ceil(total / 20)))
+    try:
+        for start in range(0, total, chunk):
+            part = specs[start:start + chunk]
+            if engine is None:
+                done.extend(simulate_one(spec, options) for spec in part)
+            else:
+                done.extend(engine(
+                    [s.params for s in part], np.array([s.knob_force_n for s in part]),
+                    [s.initial for s in part], np.array([s.mesh_angle_rad for s in part]),
+                    profile=options.profile, ramp_rate_n_per_s=options.ramp_rate_n_per_s,
+                    duration_s=options.duration_s, sample_s=options.sample_s,
+                    settle_s=options.settle_s))
+            if progress is not None:
+                progress(len(done), total)
+    except KeyboardInterrupt:
+        raise BatchInterrupted(done) from None
+    return done
+
+
+# -- building batches -----------------------------------------------------------------
+@dataclass(frozen=True)
+class BaseRun:
+    """The run a batch varies: parameters, speeds, knob force, mesh angle and seed."""
+
+    params: SynchroParams
+    initial: InitialState
+    knob_force_n: float
+    mesh_angle_rad: Optional[float] = None
+    seed: int = 0
+
+
+def dog_pitch_rad(params: SynchroParams) -> float:
+    """Return the dog-tooth pitch 2*pi/N [rad] (the range of the mesh angle)."""
+    return 2.0 * math.pi / params.gear.dog_teeth
+
+
+def check_key(key: str) -> None:
+    """
+    Check that ``key`` is a run option or a model parameter ``model.<group>.<name>``.
+
+    :raises ConfigError: for anything else
+    """
+    if key in RUN_OPTIONS:
+        return
+    if key.startswith('model.') and key[6:] in _SPECS:
+        return
+    raise ConfigError(f'--param {key!r} is neither one of {list(RUN_OPTIONS)} nor a model '
+                      'parameter model.<group>.<name>')
+
+
+_SPECS = {spec.key[6:] if spec.key.startswith('model.') else spec.key: spec
+          for spec in param_specs()}
+
+
+def _mesh(base: BaseRun, params: SynchroParams, angle: Optional[float]) -> float:
+    """Return a concrete mesh angle: ``angle``, else drawn like the model draws it."""
+    pitch = dog_pitch_rad(params)
+    if angle is None or not math.isfinite(angle):
+        return random.Random(base.seed).uniform(0.0, pitch)
+    if not 0.0 <= angle < pitch:
+        raise ConfigError(f'mesh_angle_rad = {angle} is out of range [0, {pitch:.6g}) '
+                          f'(2*pi/{params.gear.dog_teeth})')
+    return float(angle)
+
+
+def apply_value(base: BaseRun, key: str, value: Any) -> Dict[str, Any]:
+    """
+    Return the fields of a run with ``key`` set to ``value`` over ``base``.
+
+    :return: ``params``, ``initial``, ``knob_force_n`` and ``mesh_angle_rad`` (may be None)
+    :raises ConfigError: for an unknown key or an invalid value
+    """
+    check_key(key)
+    out = {'params': base.params, 'initial': base.initial,
+           'knob_force_n': base.knob_force_n, 'mesh_angle_rad': base.mesh_angle_rad}
+    if key.startswith('model.'):
+        out['params'] = SynchroParams.from_mapping({key: value}, base=base.params)
+        return out
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f'{key} = {value!r} is not a number') from None
+    if not math.isfinite(number):
+        raise ConfigError(f'{key} = {value} is not finite')
+    ini = base.initial
+    if key == 'force':
+        out['knob_force_n'] = number
+    elif key == 'mesh_angle':
+        out['mesh_angle_rad'] = number
+    else:
+        w_in = {'input_speed': number,
+                'delta_omega': ini.output_speed_rad_s + number}.get(key, ini.input_speed_rad_s)
+        w_out = number if key == 'output_speed' else ini.output_speed_rad_s
+        for name, speed in (('input speed', w_in), ('output speed', w_out)):
+            if abs(speed) > 5000.0:
+                raise ConfigError(f'{key} = {value} gives {name} {speed} rad/s, out of range '
+                                  '[-5000, 5000]')
+        out['initial'] = InitialState(w_in, w_out, ini.ring_temperature_k)
+    return out
+
+
+def sweep_specs(base: BaseRun, key: str, values: Sequence[Any]) -> List[RunSpec]:
+    """
+    Return one run per value of ``key``, everything else as in ``base``.
+
+    Without a mesh angle every run uses the one the seed draws (as a single shift does).
+
+    :raises ConfigError: for an unknown key or an invalid value
+    """
+    specs = []
+    for value in values:
+        fields_ = apply_value(base, key, value)
+        mesh = _mesh(base, fields_['params'], fields_['mesh_angle_rad'])
+        specs.append(RunSpec(fields_['params'], fields_['initial'], fields_['knob_force_n'],
+                             mesh, {key: _number(value)}))
+    return specs
+
+
+def check_vary(key: str, rel: float) -> None:
+    """
+    Check a Monte Carlo scatter ``key=rel`` (a float parameter or run option).
+
+    :raises ConfigError: for an unknown key, an integer or text parameter, a bad sigma
+    """
+    check_key(key)
+    if key == 'mesh_angle':
+        raise ConfigError('--vary mesh_angle: the mesh angle is already uniform per run')
+    if key.startswith('model.'):
+        spec = _SPECS[key[6:]]
+        if spec.choices or not isinstance(spec.default, float):
+            raise ConfigError(f'--vary {key}: only real-valued parameters can be scattered')
+    if not (math.isfinite(rel) and 0.0 <= rel <= 0.5):
+        raise ConfigError(f'--vary {key}={rel}: the relative sigma must be in [0, 0.5]')
+
+
+def montecarlo_specs(base: BaseRun, runs: int, seed: int,
+                     vary: Mapping[str, float] = None) -> List[RunSpec]:
+    """
+    Return ``runs`` runs with a uniform mesh angle each and scattered parameters.
+
+    Per run, in this order from ``numpy.random.default_rng(seed)``: a uniform fraction
+    of the dog pitch (the mesh angle, unless ``base`` fixes it), then for each ``vary``
+    key in sorted order a factor ``1 + rel * N(0, 1)`` on its base value.
+
+    :raises ConfigError: for a bad key or sigma, or a drawn value the model refuses
+    """
+    if runs < 1:
+        raise ConfigError(f'--runs = {runs} must be at least 1')
+    vary = dict(vary or {})
+    for key, rel in vary.items():
+        check_vary(key, rel)
+    rng = np.random.default_rng(seed)
+    specs = []
+    for i in range(runs):
+        fraction = float(rng.uniform())
+        run = base
+        inputs: Dict[str, Any] = {}
+        for key in sorted(vary):
+            value = _base_value(base, key) * (1.0 + vary[key] * float(rng.standard_normal()))
+            try:
+                fields_ = apply_value(run, key, value)
+            except ConfigError as err:
+                raise ConfigError(f'run {i}: --vary {key}={vary[key]} drew {value:.6g}: '
+                                  f'{err}') from None
+            run = BaseRun(fields_['params'], fields_['initial'], fields_['knob_force_n'],
+                          base.mesh_angle_rad, base.seed)
+            inputs[key] = value
+        mesh = base.mesh_angle_rad
+        if mesh is None or not math.isfinite(mesh):
+            mesh = fraction * dog_pitch_rad(run.params)
+        mesh = _mesh(run, run.params, mesh)
+        specs.append(RunSpec(run.params, run.initial, run.knob_force_n, mesh, inputs))
+    return specs
+
+
+def _base_value(base: BaseRun, key: str) -> float:
+    if key == 'force':
+        return base.knob_force_n
+    if key == 'input_speed':
+        return base.initial.input_speed_rad_s
+    if key == 'output_speed':
+        return base.initial.output_speed_rad_s
+    if key == 'delta_omega':
+        return base.initial.input_speed_rad_s - base.initial.output_speed_rad_s
+    group, name = key[6:].split('.')
+    return float(getattr(getattr(base.params, group), name))
+
+
+def _number(value: Any) -> Any:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return value
+    return int(number) if number.is_integer() and isinstance(value, int) else number
+
+
+def parse_values(text: str) -> List[str]:
+    """
+    Parse ``--values``: ``V1,V2,...`` or ``START:STOP:COUNT`` (evenly spaced, inclusive).
+
+    :return: the values as text (the model coerces them to its field types)
+    :raises ConfigError: for an empty list or a bad range
+    """
+    text = text.strip()
+    if text.count(':') == 2 and ',' not in text:
+        try:
+            start, stop, count = (float(t) for t in text.split(':'))
+        except ValueError:
+            raise ConfigError(f'--values {text!r} is not START:STOP:COUNT') from None
+        if not (count.is_integer() and 2 <= count <= 100000):
+            raise ConfigError(f'--values {text!r}: COUNT must be an integer >= 2')
+        return [repr(float(v)) for v in np.linspace(start, stop, int(count))]
+    values = [v.strip() for v in text.split(',') if v.strip()]
+    if not values:
+        raise ConfigError('--values is empty')
+    return values
+
+
+# -- results ----------------------------------------------------------------------------
+def records(specs: Sequence[RunSpec], reports: Sequence[Report]) -> List[Dict[str, Any]]:
+    """Return one flat record per finished run: run index, inputs, status, report keys."""
+    out = []
+    for i, (spec, report) in enumerate(zip(specs, reports)):
+        rec: Dict[str, Any] = {'run': i}
+        rec.update(spec.inputs)
+        rec['knob_force_n'] = spec.knob_force_n
+        rec['input_speed_rad_s'] = spec.initial.input_speed_rad_s
+        rec['output_speed_rad_s'] = spec.initial.output_speed_rad_s
+        rec['status'] = report['outcome'] if report else 'no_report'
+        rec.update(report or {'mesh_angle_rad': spec.mesh_angle_rad})
+        out.append(rec)
+    return out
+
+
+def _numeric(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and \
+        math.isfinite(value)
+
+
+def summarize(recs: Sequence[Mapping[str, Any]]) -> Dict[str, Any]:
+    """
+    Return summary statistics of a batch.
+
+    ``runs``, the number of each ``status``, and for each numeric key (report keys and
+    inputs) its ``n`` and mean, std, min, max, p5, p95 over the runs that have it.
+    """
+    statuses: Dict[str, int] = {}
+    situations: Dict[str, int] = {}
+    for rec in recs:
+        statuses[rec['status']] = statuses.get(rec['status'], 0) + 1
+        if 'mesh_situation' in rec:
+            situations[rec['mesh_situation']] = situations.get(rec['mesh_situation'], 0) + 1
+    summary: Dict[str, Any] = {'runs': len(recs), 'status': statuses,
+                               'mesh_situation': situations, 'statistics': {}}
+    for key in column_names(recs):
+        if key == 'run':
+            continue
+        values = np.array([rec[key] for rec in recs if _numeric(rec.get(key))], dtype=float)
+        if values.size == 0:
+            continue
+        p5, p95 = np.percentile(values, [5.0, 95.0])
+        summary['statistics'][key] = {
+            'n': int(values.size), 'mean': float(values.mean()), 'std': float(values.std()),
+            'min': float(values.min()), 'max': float(values.max()),
+            'p5': float(p5), 'p95': float(p95)}
+    return summary
+
+
+def column_names(recs: Sequence[Mapping[str, Any]]) -> List[str]:
+    """Return the CSV columns: run, inputs and status first, report keys in their order."""
+    seen: List[str] = []
+    for rec in recs:
+        seen.extend(k for k in rec if k not in seen)
+    head = [k for k in seen if k not in REPORT_KEYS and not k.startswith('phase_start_s.')]
+    report = [k for k in REPORT_KEYS if k in seen]
+    phases = [k for k in seen if k.startswith('phase_start_s.')]
+    return head + report + phases
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ''
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return f'{value:.9g}'
+    return str(value)
+
+
+def write_csv(path: str, recs: Sequence[Mapping[str, Any]]) -> None:
+    """
+    Write one row per run (empty cells for keys a run does not have).
+
+    :raises ConfigError: if the file cannot be written
+    """
+    columns = column_names(recs)
+    try:
+        with open(path, 'w', newline='') as out:
+            writer = csv.writer(out)
+            writer.writerow(columns)
+            for rec in recs:
+                writer.writerow([_cell(rec.get(k)) for k in columns])
+    except OSError as err:
+        raise ConfigError(f'cannot write --csv {path!r}: {err.strerror}') from None
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def to_json(recs: Sequence[Mapping[str, Any]], summary: Mapping[str, Any],
+            **extra: Any) -> str:
+    """Return ``{"runs": [...], "summary": {...}}`` (plus ``extra``) as one JSON line."""
+    doc = {'runs': list(recs), 'summary': dict(summary)}
+    doc.update(extra)
+    return json.dumps(_json_safe(doc), allow_nan=False, default=str)
+
+
+class ProgressBar:
+    """A one-line progress bar on a terminal stream; silent when it is not a TTY."""
+
+    def __init__(self, stream: TextIO, label: str = 'runs', width: int = 30) -> None:
+        self.stream = stream
+        self.label = label
+        self.width = width
+        self.enabled = bool(getattr(stream, 'isatty', lambda: False)())
+        self.start = time.monotonic()
+        self._line_open = False
+
+    def __call__(self, done: int, total: int) -> None:
+        """Redraw the bar for ``done`` of ``total``."""
+        if not self.enabled or total <= 0:
+            return
+        filled = int(self.width * done / total)
+        elapsed = time.monotonic() - self.start
+        self.stream.write(f'\r[{"#" * filled}{"." * (self.width - filled)}] {done}/{total} '
+                          f'{self.label} {elapsed:.1f} s')
+        self._line_open = done < total
+        if not self._line_open:
+            self.stream.write('\n')
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End the line if the bar was drawn and not finished."""
+        if self._line_open:
+            self.stream.write('\n')
+            self.stream.flush()
+            self._line_open = False

@@ -1,0 +1,121 @@
+"""Shared pieces of the studies: the study result, closed forms, ideal parameters, CSV."""
+
+import csv
+from dataclasses import dataclass, field
+import math
+from typing import Any, Dict, List, Mapping, Optional, Sequence
+
+from synchro_ros.errors import ConfigError
+from synchro_ros.io.config import load_preset, Preset
+from synchro_ros.model import SynchroParams
+
+# The closed forms of physics.md s5 assume no drag, a rigid output with an inertia far
+# above J1, a rigid linkage passing the force unchanged and constant friction.
+IDEAL_OVERRIDES: Dict[str, Any] = {
+    'input.drag_viscous_nms': 0.0, 'input.drag_coulomb_nm': 0.0,
+    'output.inertia_kgm2': 1e8, 'output.drag_viscous_nms': 0.0,
+    'output.drag_coulomb_nm': 0.0, 'driveline.stiffness_nm_per_rad': 0.0,
+    'driveline.damping_nms_per_rad': 0.0, 'cone.oil_film_drag_nms': 0.0,
+    'linkage.stiffness_n_per_m': 0.0, 'linkage.ratio': 1.0, 'linkage.efficiency': 1.0,
+    'cone.friction_slope_s_per_rad': 0.0, 'cone.friction_table_slip_rad_s': [],
+    'cone.friction_table_mu': [],
+}
+
+
+@dataclass
+class StudyResult:
+    """
+    What a study computed: one row per point (the CSV) and what the figure needs.
+
+    ``columns`` fixes the CSV column order; ``meta`` holds constants for the figure.
+    """
+
+    name: str
+    title: str
+    rows: List[Dict[str, Any]]
+    columns: List[str]
+    meta: Dict[str, Any] = field(default_factory=dict)
+
+    def select(self, **match: Any) -> List[Dict[str, Any]]:
+        """Return the rows whose fields equal ``match``."""
+        return [r for r in self.rows if all(r.get(k) == v for k, v in match.items())]
+
+
+def load(preset: str, overrides: Optional[Mapping[str, Any]] = None) -> Preset:
+    """
+    Load a preset (name or YAML path) with ``overrides``.
+
+    :raises ConfigError: for an unknown preset or a bad override
+    """
+    return load_preset(preset, dict(overrides or {}))
+
+
+def ideal(preset: str) -> Preset:
+    """Return ``preset`` with the closed-form assumptions (:data:`IDEAL_OVERRIDES`)."""
+    return load(preset, IDEAL_OVERRIDES)
+
+
+def sleeve_force_gain(params: SynchroParams) -> float:
+    """Return eta * i: sleeve force per knob force."""
+    return params.linkage.ratio * params.linkage.efficiency
+
+
+def cone_radius_sum_m(params: SynchroParams) -> float:
+    """Return the summed mean radius of the cones in series [m]."""
+    c = params.cone
+    return sum(c.mean_radius_m - k * c.radius_step_m for k in range(c.count))
+
+
+def closed_form_sync_time_s(params: SynchroParams, sleeve_force_n: float,
+                            delta_omega_rad_s: float, inertia_kgm2: float = None) -> float:
+    """Return t_s = J1 * dw0 * sin(alpha) / (mu_c * F_a * R_c) (physics.md s5) [s]."""
+    j = params.input.inertia_kgm2 if inertia_kgm2 is None else inertia_kgm2
+    sin_a = math.sin(math.radians(params.cone.half_angle_deg))
+    return j * abs(delta_omega_rad_s) * sin_a / (
+        params.cone.friction_coefficient * sleeve_force_n * cone_radius_sum_m(params))
+
+
+def closed_form_work_j(inertia_kgm2: float, delta_omega_rad_s: float) -> float:
+    """Return W = J1 * dw0^2 / 2, the cone friction work without drag [J]."""
+    return 0.5 * inertia_kgm2 * delta_omega_rad_s ** 2
+
+
+def spread(base: float, factors: Sequence[float]) -> List[float]:
+    """Return ``base`` times each factor (study ranges relative to the preset)."""
+    return [base * f for f in factors]
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ''
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return f'{value:.9g}'
+    return str(value)
+
+
+def write_csv(result: StudyResult, path: str) -> None:
+    """
+    Write the study rows to ``path`` in ``result.columns`` order.
+
+    :raises ConfigError: if the file cannot be written
+    """
+    try:
+        with open(path, 'w', newline='') as out:
+            writer = csv.writer(out)
+            writer.writerow(result.columns)
+            for row in result.rows:
+                writer.writerow([_cell(row.get(c)) for c in result.columns])
+    except OSError as err:
+        raise ConfigError(f'cannot write {path!r}: {err.strerror}') from None
+
+
+def report_value(report: Optional[Mapping[str, Any]], key: str) -> Optional[float]:
+    """Return a finite numeric report value, or None."""
+    if not report:
+        return None
+    value = report.get(key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value) if math.isfinite(value) else None
