@@ -120,7 +120,10 @@ class TwinRecording:
         writer.add_topic(self._config_topic, twin_session.CONFIG_TYPE, twin_session.CONFIG_QOS)
         writer.add_topic(self._command_topic, twin_session.COMMAND_TYPE,
                          twin_session.COMMAND_QOS)
-        self.note_config()
+        # A model already under way cannot be rebuilt from its parameters: the session
+        # re-simulates from the next reset then (or from here when nothing ran yet).
+        if self._node.sync.t == 0.0:
+            self.note_config()
 
     def _writer(self) -> Any:
         # SessionRecorder has no public way to add a channel of the node's own; its
