@@ -224,3 +224,15 @@ def test_help_of_the_subcommands():
     out = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.sim', '--help'],
                          capture_output=True, text=True, timeout=60)
     assert 'synchro_sim sweep --help' in out.stdout
+
+
+def test_failing_batch_engine_falls_back_to_the_loop(monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError('engine bug')
+    monkeypatch.setattr(batch_runs, 'batch_engine', lambda: broken)
+    pr = sim.load_preset('passenger_car')
+    specs = batch_runs.montecarlo_specs(
+        batch_runs.BaseRun(pr.params, pr.initial, pr.knob_force_n), 2, seed=4)
+    with pytest.warns(RuntimeWarning, match='engine bug'):
+        reports = batch_runs.run_many(specs)
+    assert reports == [batch_runs.simulate_one(s, batch_runs.RunOptions()) for s in specs]

@@ -18,10 +18,11 @@ import os
 import random
 import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, TextIO
+import warnings
 
 import numpy as np
 
-from synchro_ros.errors import ConfigError
+from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.model import (InitialState, make_profile, param_specs, REPORT_KEYS,
                                simulate, SynchroParams, VelocityProfile)
 
@@ -112,24 +113,47 @@ def run_many(specs: Sequence[RunSpec], options: RunOptions = RunOptions(),
     done: List[Report] = []
     total = len(specs)
     engine = batch_engine() if _batch_suits(options) else None
-    chunk = 1 if engine is None else min(256, max(16, math.ceil(total / 20)))
+    # Batch chunks: large enough to pay off the vectorized setup, small enough that
+    # progress moves and Ctrl-C keeps most of the work.
+    chunk = 1 if engine is None else min(1024, max(128, math.ceil(total / 10)))
     try:
         for start in range(0, total, chunk):
             part = specs[start:start + chunk]
-            if engine is None:
-                done.extend(simulate_one(spec, options) for spec in part)
+            reports = None if engine is None else _run_batch(engine, part, options)
+            if reports is None:
+                engine = None
+                for spec in part:
+                    done.append(simulate_one(spec, options))
             else:
-                done.extend(engine(
-                    [s.params for s in part], np.array([s.knob_force_n for s in part]),
-                    [s.initial for s in part], np.array([s.mesh_angle_rad for s in part]),
-                    profile=options.profile, ramp_rate_n_per_s=options.ramp_rate_n_per_s,
-                    duration_s=options.duration_s, sample_s=options.sample_s,
-                    settle_s=options.settle_s))
+                done.extend(reports)
             if progress is not None:
                 progress(len(done), total)
     except KeyboardInterrupt:
         raise BatchInterrupted(done) from None
     return done
+
+
+def _run_batch(engine: Callable[..., List[Report]], part: Sequence[RunSpec],
+               options: RunOptions) -> Optional[List[Report]]:
+    """Run one chunk on the batch engine; None (and a warning) if the engine fails."""
+    try:
+        reports = engine(
+            [s.params for s in part], np.array([s.knob_force_n for s in part]),
+            [s.initial for s in part], np.array([s.mesh_angle_rad for s in part]),
+            profile=options.profile, ramp_rate_n_per_s=options.ramp_rate_n_per_s,
+            duration_s=options.duration_s, sample_s=options.sample_s,
+            settle_s=options.settle_s)
+    except (KeyboardInterrupt, SynchroError):
+        raise
+    except Exception as err:  # noqa: B902 - the loop is the reference: fall back to it
+        warnings.warn(f'batch engine failed ({type(err).__name__}: {err}); '
+                      'continuing with the single-run loop', RuntimeWarning, stacklevel=3)
+        return None
+    if len(reports) != len(part):
+        warnings.warn(f'batch engine returned {len(reports)} reports for {len(part)} runs; '
+                      'continuing with the single-run loop', RuntimeWarning, stacklevel=3)
+        return None
+    return list(reports)
 
 
 # -- building batches -----------------------------------------------------------------
