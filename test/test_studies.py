@@ -144,3 +144,13 @@ def test_friction_work_physics(results):
     np.testing.assert_allclose(line.get_ydata(), [r['ring_temperature_rise_k'] for r in rows])
     assert math.isclose(line.get_xdata()[0], rows[0]['delta_omega0_rad_s'])
     _close(fig)
+
+
+def test_help_of_the_executables():
+    import subprocess
+    import sys
+    for module, needle in (('synchro_ros.cli.study', 'synchro_study'),
+                           ('synchro_ros.cli.plot', 'synchro_plot')):
+        out = subprocess.run([sys.executable, '-m', module, '--help'], capture_output=True,
+                             text=True, timeout=60)
+        assert out.returncode == 0 and needle in out.stdout, out.stderr
