@@ -142,7 +142,9 @@ class Context:
     def __init__(self, eng: object, lanes: np.ndarray = None) -> None:
         pick = (lambda a: a) if lanes is None else (lambda a: a[lanes])
         self.elastic, self.table_len = eng.elastic, eng.table_len
-        self.p = View(dict(eng.scalars, **{k: pick(v) for k, v in eng.arrays.items()}))
+        self.scalars = eng.scalars
+        self.arrays = {k: pick(v) for k, v in eng.arrays.items()}
+        self.p = View(dict(self.scalars, **self.arrays))
         self.phase = pick(eng.phase)
         self.n = self.phase.shape[0]
         self.stuck = pick(eng.stuck)
@@ -164,8 +166,7 @@ class Context:
         self.present = frozenset(np.unique(ph).tolist())
 
     def _sub(self, idx: np.ndarray) -> View:
-        p = self.p
-        vals = {k: (v[idx] if isinstance(v, np.ndarray) else v) for k, v in vars(p).items()}
+        vals = dict(self.scalars, **{k: v[idx] for k, v in self.arrays.items()})
         for k in ('ss', 'released', 'isg', 'offset', 'stuck'):
             vals['f_' + k] = getattr(self, k)[idx]
         return View(vals)
@@ -192,16 +193,14 @@ def penetration(p: View, z: np.ndarray, s: np.ndarray):
     """Return the normal penetration and its gradient (z, abs(s)) of ``contact.penetration``."""
     a = np.abs(s)
     pen = (a + z * p.tan_dog - p.edge) * p.cos_dog
-    gz = np.broadcast_to(p.sin_dog, z.shape)
-    ga = np.broadcast_to(p.cos_dog, z.shape)
     before = z < p.dpass
     land = before & (a > p.edge) & (z < pen)
     flank = ~before & (a - p.bl < pen)
     front = z <= 0.0
     tip = land | front
     pen = np.where(tip, z, np.where(flank, a - p.bl, pen))
-    gz = np.where(tip, 1.0, np.where(flank, 0.0, gz))
-    ga = np.where(tip, 0.0, np.where(flank, 1.0, ga))
+    gz = np.where(tip, 1.0, np.where(flank, 0.0, p.sin_dog))
+    ga = np.where(tip, 0.0, np.where(flank, 1.0, p.cos_dog))
     return pen, gz, ga
 
 

@@ -2,11 +2,14 @@
 Lockstep stepper of many runs: the substep sequence of ``Synchronizer.step``, per run.
 
 Each iteration every live run makes one RK4 evaluation: the trial substep
-``min(t_end - t, h_max(phase))`` or the next bisection midpoint of the event it is
-locating.  Instant transitions (``_fire_instant``) are checked at a substep start when
-anything a guard reads may have changed since the last guard evaluation (a handler fired,
-the command changed, the ring deflection moved the sleeve); otherwise the guards there
-equal the ones already found non-positive at the end of the previous substep.
+``min(t_end - t, h_max(phase))`` or the next point of the Illinois regula falsi
+(``_locate``) of the event it is locating, with the first stage ``k1`` of its substep
+start reused as the single-run model does.  Instant transitions (``_fire_instant``) are
+checked at a substep start when anything a guard reads may have changed since the last
+guard evaluation (a handler fired, the command changed, the ring deflection moved the
+sleeve); otherwise the guards there equal the ones already found non-positive at the end
+of the previous substep (the model's "settled" state; at a step start under an unchanged
+command its re-check finds the same values, so skipping it changes nothing).
 """
 
 from typing import Callable, Dict, List, Sequence
