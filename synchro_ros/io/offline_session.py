@@ -18,24 +18,16 @@ from synchro_ros.model import FORCE_NAMES, InitialState, SimulationResult, Synch
 NODE = '/synchro_sim'
 _LATCHED = to_yaml([QosProfile(depth=1, durability='transient_local')])
 _STREAM = to_yaml([QosProfile(depth=10)])
-LEVELS = {'engaged': 0, 'aborted': 1, 'clash': 2}
-
-
-def format_value(value: Any) -> str:
-    """Return a report value as KeyValue text (``true``/``false``, ``repr``, '' for None)."""
-    if value is None:
-        return ''
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    return repr(value) if isinstance(value, float) else str(value)
+_LEVEL_BYTES = {'OK': 0, 'WARN': 1, 'ERROR': 2}
 
 
 def report_message(report: Mapping[str, Any], node: str = NODE) -> bytes:
     """Return the ``shift_report`` DiagnosticStatus of a shift report."""
     outcome = str(report.get('outcome', ''))
-    return cdr.encode_diagnostic_status(
-        LEVELS.get(outcome, 2), f'{node}/shift', outcome, node.strip('/'),
-        [(k, format_value(v)) for k, v in report.items()])
+    level = _LEVEL_BYTES[twin_session.REPORT_LEVELS.get(outcome, 'WARN')]
+    return cdr.encode_diagnostic_status(level, f'{node}/shift',
+                                        twin_session.report_summary(report),
+                                        node.strip('/'), twin_session.report_items(report))
 
 
 def write_simulation(path: Path, result: SimulationResult, params: SynchroParams,

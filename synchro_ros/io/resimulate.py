@@ -80,8 +80,13 @@ def _collect(path: Path) -> Tuple[list, list, list, list]:
             by_kind[kind].append(cdr.decode_joint_state(msg.data))
         else:
             status = session_reader.decode_diagnostic_status(msg.data)
-            by_kind[kind].append(dict(status.values))
-    return by_kind['config'], by_kind['command'], by_kind['joints'], by_kind['reports']
+            by_kind[kind].append((msg.log_time_ns, dict(status.values)))
+    # A latched report of a shift that ended before the first configuration belongs to
+    # no re-simulated segment (the recording started after it).
+    first_ns = min((int(round(c['time_offset_s'] * 1e9)) for c in by_kind['config']),
+                   default=0)
+    reports = [values for t_ns, values in by_kind['reports'] if t_ns >= first_ns]
+    return by_kind['config'], by_kind['command'], by_kind['joints'], reports
 
 
 def resimulate(path: Path, overrides: Optional[dict] = None) -> ResimulationResult:

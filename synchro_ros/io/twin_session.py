@@ -98,3 +98,83 @@ def decode_command(data: bytes) -> Tuple[float, float, float, float]:
     """Read an ``applied_command`` message: (t_start_s, dt_s, knob_n, velocity_m_s)."""
     t, dt, knob, vel = cdr.decode_float64_array(data)
     return t, dt, knob, vel
+
+
+REPORT_LEVELS = {'engaged': 'OK', 'aborted': 'WARN', 'clash': 'ERROR'}
+
+
+def format_value(value: Any) -> str:
+    """
+    Return a report value as KeyValue text.
+
+    :param value: a bool, number, string or None.
+    :return: ``true``/``false``, ``repr`` of floats (full precision), ``''`` for None.
+    """
+    if value is None:
+        return ''
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def parse_value(text: str) -> Any:
+    """
+    Invert :func:`format_value`.
+
+    :param text: KeyValue text.
+    :return: bool, int, float, None (empty) or the string.
+    """
+    if text == '':
+        return None
+    if text in ('true', 'false'):
+        return text == 'true'
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def report_items(report: Mapping[str, Any]) -> List[Tuple[str, str]]:
+    """
+    Return the report as (key, text) pairs, report keys first in their order.
+
+    :param report: a shift report of the model.
+    :return: one pair per key.
+    """
+    return [(key, format_value(value)) for key, value in report.items()]
+
+
+def report_summary(report: Mapping[str, Any]) -> str:
+    """
+    Return a one-line summary of a shift report.
+
+    :param report: a shift report of the model.
+    :return: e.g. ``engaged in 0.132 s (sync 0.099 s, peak sleeve force 762 N)``.
+    """
+    outcome = report.get('outcome', 'unknown')
+
+    def num(key: str, fmt: str) -> str:
+        value = report.get(key)
+        return format(value, fmt) if isinstance(value, (int, float)) else '-'
+
+    if outcome == 'engaged':
+        return (f'engaged in {num("shift_time_s", ".3f")} s (sync {num("sync_time_s", ".3f")}'
+                f' s, peak sleeve force {num("peak_sleeve_force_n", ".0f")} N)')
+    if outcome == 'clash':
+        return (f'clash ({report.get("mesh_situation", "none")}, delta omega at sync start '
+                f'{num("delta_omega_at_sync_start_rad_s", ".1f")} rad/s)')
+    return f'{outcome}: shift ended before engagement'
+
+
+def parse_report(values: Sequence[Tuple[str, str]]) -> Dict[str, Any]:
+    """
+    Return a shift report from its (key, text) pairs.
+
+    :param values: KeyValue pairs of a ``shift_report`` message.
+    :return: key -> parsed value.
+    """
+    return {key: parse_value(text) for key, text in values}

@@ -256,6 +256,39 @@ class SessionRecorder:
                 continue
             self._subscribe(topic, types[0])
 
+    def add_own_channel(self, topic: str, type_name: str, offered_qos_yaml: str) -> None:
+        """
+        Register a channel the node writes itself (not subscribed on the graph).
+
+        :param topic: absolute channel name.
+        :param type_name: ``pkg/msg/Type`` of the CDR bytes it will carry.
+        :param offered_qos_yaml: ``offered_qos_profiles`` text for its metadata.
+        """
+        with self._lock:
+            if self._state != 'recording':
+                return
+            try:
+                self._writer.add_topic(topic, type_name, offered_qos_yaml)
+            except SessionFileError as exc:
+                self._fail(exc)
+
+    def write_own(self, topic: str, data: bytes, log_time_ns: Optional[int] = None) -> None:
+        """
+        Append a message to a channel of :meth:`add_own_channel`; failures fail the session.
+
+        :param topic: the registered channel.
+        :param data: exact CDR bytes.
+        :param log_time_ns: log time [ns]; the recorder's time source if None.
+        """
+        log_time_ns = self._now_ns() if log_time_ns is None else log_time_ns
+        with self._lock:
+            if self._state != 'recording':
+                return
+            try:
+                self._writer.add_message(topic, data, log_time_ns)
+            except SessionFileError as exc:
+                self._fail(exc)
+
     def _subscribe(self, topic: str, type_name: str) -> None:
         offers = [info.qos_profile for info in self._node.get_publishers_info_by_topic(topic)]
         if not offers:

@@ -11,10 +11,11 @@ from dataclasses import dataclass
 import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from synchro_ros.model.state import (PHI_SR, TH_D, TH_G, TH_O, V_SL, W_D, W_G, W_O, W_SR,
-                                     X_SL)
+# The message formats are shared with offline sessions and re-simulation (io layer).
+from synchro_ros.io.twin_session import (format_value, joint_arrays, JOINT_NAMES,  # noqa: F401
+                                         parse_report, parse_value, REPORT_LEVELS,
+                                         report_items, report_summary)
 
-JOINT_NAMES = ('clutch_gear', 'synchro_ring', 'sleeve', 'output_shaft', 'driveline')
 
 
 class RealTimeScheduler:
@@ -184,104 +185,3 @@ class CommandFilter:
         """Drop the held command (at reset)."""
         self.knob_force_n = self.sleeve_velocity_m_s = 0.0
         self._force_at = self._velocity_at = None
-
-
-def joint_arrays(state: Sequence[float], forces: Mapping[str, float]
-                 ) -> Tuple[List[float], List[float], List[float]]:
-    """
-    Map a model state to JointState position, velocity and effort (JOINT_NAMES order).
-
-    ``synchro_ring``: position relative to the hub, velocity its absolute speed,
-    effort the cone friction torque acting on it (reaction of the clutch gear's).
-    ``driveline`` and ``output_shaft`` efforts are both the driveline torque.
-
-    :param state: the model state (STATE_NAMES order).
-    :param forces: the model forces (FORCE_NAMES keys).
-    :return: positions, velocities, efforts.
-    """
-    cone = forces['cone_torque_nm']
-    drive = forces['driveline_torque_nm']
-    position = [state[TH_G], state[PHI_SR], state[X_SL], state[TH_O], state[TH_D]]
-    velocity = [state[W_G], state[W_SR], state[V_SL], state[W_O], state[W_D]]
-    effort = [cone, -cone, forces['sleeve_force_n'], drive, drive]
-    return position, velocity, effort
-
-
-REPORT_LEVELS = {'engaged': 'OK', 'aborted': 'WARN', 'clash': 'ERROR'}
-
-
-def format_value(value: Any) -> str:
-    """
-    Return a report value as KeyValue text.
-
-    :param value: a bool, number, string or None.
-    :return: ``true``/``false``, ``repr`` of floats (full precision), ``''`` for None.
-    """
-    if value is None:
-        return ''
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-def parse_value(text: str) -> Any:
-    """
-    Invert :func:`format_value`.
-
-    :param text: KeyValue text.
-    :return: bool, int, float, None (empty) or the string.
-    """
-    if text == '':
-        return None
-    if text in ('true', 'false'):
-        return text == 'true'
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
-def report_items(report: Mapping[str, Any]) -> List[Tuple[str, str]]:
-    """
-    Return the report as (key, text) pairs, report keys first in their order.
-
-    :param report: a shift report of the model.
-    :return: one pair per key.
-    """
-    return [(key, format_value(value)) for key, value in report.items()]
-
-
-def report_summary(report: Mapping[str, Any]) -> str:
-    """
-    Return a one-line summary of a shift report.
-
-    :param report: a shift report of the model.
-    :return: e.g. ``engaged in 0.132 s (sync 0.099 s, peak sleeve force 762 N)``.
-    """
-    outcome = report.get('outcome', 'unknown')
-
-    def num(key: str, fmt: str) -> str:
-        value = report.get(key)
-        return format(value, fmt) if isinstance(value, (int, float)) else '-'
-
-    if outcome == 'engaged':
-        return (f'engaged in {num("shift_time_s", ".3f")} s (sync {num("sync_time_s", ".3f")}'
-                f' s, peak sleeve force {num("peak_sleeve_force_n", ".0f")} N)')
-    if outcome == 'clash':
-        return (f'clash ({report.get("mesh_situation", "none")}, delta omega at sync start '
-                f'{num("delta_omega_at_sync_start_rad_s", ".1f")} rad/s)')
-    return f'{outcome}: shift ended before engagement'
-
-
-def parse_report(values: Sequence[Tuple[str, str]]) -> Dict[str, Any]:
-    """
-    Return a shift report from its (key, text) pairs.
-
-    :param values: KeyValue pairs of a ``shift_report`` message.
-    :return: key -> parsed value.
-    """
-    return {key: parse_value(text) for key, text in values}

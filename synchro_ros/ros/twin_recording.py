@@ -116,30 +116,19 @@ class TwinRecording:
         fqn = self._node.get_fully_qualified_name()
         self._config_topic = twin_session.config_topic(fqn)
         self._command_topic = twin_session.command_topic(fqn)
-        writer = self._writer()
-        writer.add_topic(self._config_topic, twin_session.CONFIG_TYPE, twin_session.CONFIG_QOS)
-        writer.add_topic(self._command_topic, twin_session.COMMAND_TYPE,
-                         twin_session.COMMAND_QOS)
+        self._recorder.add_own_channel(self._config_topic, twin_session.CONFIG_TYPE,
+                                       twin_session.CONFIG_QOS)
+        self._recorder.add_own_channel(self._command_topic, twin_session.COMMAND_TYPE,
+                                       twin_session.COMMAND_QOS)
         # A model already under way cannot be rebuilt from its parameters: the session
         # re-simulates from the next reset then (or from here when nothing ran yet).
         if self._node.sync.t == 0.0:
             self.note_config()
 
-    def _writer(self) -> Any:
-        # SessionRecorder has no public way to add a channel of the node's own; its
-        # writer and lock are used directly (asked for a public method in the report).
-        return self._recorder._writer
-
     def _write(self, topic: str, data: bytes) -> None:
-        if not self.active:
-            return
-        try:
-            with self._recorder._lock:
-                self._writer().add_message(topic, data, self._sim_time_ns())
-        except SynchroError as err:
-            self._error = f'recording failed: {err}'
-            self._node.get_logger().error(self._error)
-            self._recorder.stop()
+        # A write error fails the recorder (state 'failed', logged); the twin goes on.
+        if self.active:
+            self._recorder.write_own(topic, data, self._sim_time_ns())
 
     def stop(self) -> str:
         """
