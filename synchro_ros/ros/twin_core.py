@@ -9,13 +9,12 @@ whole fixed steps of simulated time are due, given the steady clock.
 from collections import deque
 from dataclasses import dataclass
 import math
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Optional, Tuple
 
 # The message formats are shared with offline sessions and re-simulation (io layer).
 from synchro_ros.io.twin_session import (format_value, joint_arrays, JOINT_NAMES,  # noqa: F401
-                                         parse_report, parse_value, REPORT_LEVELS,
-                                         report_items, report_summary)
-
+                                         parse_report, parse_value, report_items,
+                                         REPORT_LEVELS, report_summary)
 
 
 class RealTimeScheduler:
