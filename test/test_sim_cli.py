@@ -60,3 +60,27 @@ def test_human_report_and_help():
     assert 'mesh_situation' in out.stdout and 'straight' in out.stdout
     assert 'phase timeline:' in out.stdout
     assert _sim('--help').returncode == 0
+
+
+def test_mcap_session_reads_in_rosbags_and_resimulates(tmp_path):
+    from rosbags.highlevel import AnyReader
+    path = tmp_path / 'run.mcap'
+    out = _sim('--mesh-angle', '0.05', '--mcap', str(path), '--json')
+    assert out.returncode == 0, out.stderr
+    with AnyReader([path]) as reader:
+        topics = {c.topic for c in reader.connections}
+        n = sum(1 for conn, _, raw in reader.messages()
+                if reader.deserialize(raw, conn.msgtype) is not None)
+    assert {'/joint_states', '/phase', '/shift_report'} <= topics and n > 100
+    resim = subprocess.run([sys.executable, '-m', 'synchro_ros.ros.replay_node',
+                            '--resimulate', str(path)], capture_output=True, text=True,
+                           timeout=120)
+    assert resim.returncode == 0 and 'PASS' in resim.stdout
+    again = _sim('--mcap', str(path))
+    assert again.returncode == 2 and 'never overwritten' in again.stderr
+
+
+def test_output_into_a_closed_pipe_is_not_a_traceback():
+    proc = subprocess.run(f'{sys.executable} -m synchro_ros.cli.sim | head -1', shell=True,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.stdout.startswith('completed') and 'Traceback' not in proc.stderr

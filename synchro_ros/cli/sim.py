@@ -40,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--csv', metavar='FILE', help='write the time series to FILE')
     ap.add_argument('--plot', metavar='FILE',
                     help='draw the shift diagram to FILE (PNG; needs matplotlib)')
+    ap.add_argument('--mcap', metavar='FILE',
+                    help='write the run as a session file (new FILE; re-simulates with '
+                         'synchro_replay --resimulate, plots with synchro_plot)')
     return ap
 
 
@@ -107,11 +110,22 @@ def shift_setup(args: argparse.Namespace) -> Tuple[Preset, InitialState, float]:
 
 def run_shift(args: argparse.Namespace) -> SimulationResult:
     """
-    Simulate the shift the options describe.
+    Simulate the shift the options describe (and write ``--mcap`` if given).
 
     :raises ConfigError: for bad parameters or options
+    :raises SessionFileError: if the ``--mcap`` file cannot be written
     """
     preset, initial, force = shift_setup(args)
+    result = _simulate(args, preset, initial, force)
+    if getattr(args, 'mcap', None):
+        from synchro_ros.io.offline_session import write_simulation
+        write_simulation(args.mcap, result, preset.params, initial, args.mesh_angle,
+                         args.seed, args.actuation)
+    return result
+
+
+def _simulate(args: argparse.Namespace, preset: Preset, initial: InitialState,
+              force: float) -> SimulationResult:
     if args.actuation == 'velocity':
         profile = VelocityProfile(args.sleeve_velocity)
     elif args.profile == 'step':
@@ -191,10 +205,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               f'(phase {result.events[-1].to_phase.public_name if result.events else "neutral"})',
               file=sys.stderr)
         return 4
-    if args.json:
-        print(json.dumps(result.report, allow_nan=False, default=str))
-    else:
-        print(format_report(result.report, result.events))
+    try:
+        if args.json:
+            print(json.dumps(result.report, allow_nan=False, default=str))
+        else:
+            print(format_report(result.report, result.events))
+        sys.stdout.flush()
+    except BrokenPipeError:       # e.g. piped into head: not an error of ours
+        sys.stdout = None
     return 0
 
 
