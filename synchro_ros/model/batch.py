@@ -18,8 +18,9 @@ from typing import Any, Dict, List, Optional, Sequence, Union
 import numpy as np
 
 from synchro_ros.errors import ConfigError
-from synchro_ros.model.batch_dynamics import param_names, param_row
-from synchro_ros.model.batch_engine import BatchEngine, MESH_NAMES
+from synchro_ros.model.batch_engine import BatchEngine
+from synchro_ros.model.batch_events import MESH_NAMES
+from synchro_ros.model.batch_params import param_names, param_row
 from synchro_ros.model.derived import Derived
 from synchro_ros.model.params import SynchroParams
 from synchro_ros.model.phases import PHASE_NAMES
