@@ -1,5 +1,5 @@
 # synchro_ros developer entry points (GNU make).
-#   make demo   offline car upshift, prints the shift report
+#   make demo   a shift on the live graph (twin + synchro_shift), recorded; prints the report
 #   make test   the whole test suite (what CI runs through .ci/run)
 #   make lint   the ament lint tests only
 #   make run    the digital-twin node
