@@ -229,3 +229,12 @@ def test_params_and_initial_are_reused_after_reset():
     second = [sync.step(1e-3, Command(knob_force_n=70.0)).state for _ in range(50)]
     assert first == second
     assert isinstance(SynchroParams(), SynchroParams)
+
+
+def test_massless_elastic_linkage_passes_the_force_like_a_rigid_one():
+    pr = load_preset('passenger_car', {'linkage.mass_kg': 0.0})
+    rigid = load_preset('passenger_car', {'linkage.mass_kg': 0.0,
+                                          'linkage.stiffness_n_per_m': 0.0})
+    a = simulate(pr.params, StepProfile(70.0), pr.initial, 0.05).report
+    b = simulate(rigid.params, StepProfile(70.0), rigid.initial, 0.05).report
+    assert a['completed'] and a == b

@@ -73,7 +73,9 @@ def _collect(path: Path) -> Tuple[list, list, list, list]:
     for msg in session_reader.iter_messages(path, topics=list(names)):
         kind = names[msg.topic]
         if kind == 'config':
-            by_kind[kind].append(twin_session.decode_config(msg.data))
+            config = twin_session.decode_config(msg.data)
+            config['log_time_ns'] = msg.log_time_ns
+            by_kind[kind].append(config)
         elif kind == 'command':
             by_kind[kind].append(twin_session.decode_command(msg.data))
         elif kind == 'joints':
@@ -83,8 +85,7 @@ def _collect(path: Path) -> Tuple[list, list, list, list]:
             by_kind[kind].append((msg.log_time_ns, dict(status.values)))
     # A latched report of a shift that ended before the first configuration belongs to
     # no re-simulated segment (the recording started after it).
-    first_ns = min((int(round(c['time_offset_s'] * 1e9)) for c in by_kind['config']),
-                   default=0)
+    first_ns = min((c['log_time_ns'] for c in by_kind['config']), default=0)
     reports = [values for t_ns, values in by_kind['reports'] if t_ns >= first_ns]
     return by_kind['config'], by_kind['command'], by_kind['joints'], reports
 

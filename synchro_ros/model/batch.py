@@ -2,8 +2,8 @@
 Batch simulation: many shifts at once, the same model over arrays of runs.
 
 ``simulate_batch`` gives every run the report that ``simulate`` gives it alone.  Runs
-are grouped by their structural choices (rigid, elastic or massless elastic linkage;
-friction table length) and each group is stepped in lockstep by ``BatchEngine``, which
+are grouped by their structural choices (rigid or elastic linkage; friction table
+length) and each group is stepped in lockstep by ``BatchEngine``, which
 follows the single-run substep sequence per run.  A run that takes a branch the batch
 engine does not vectorize is run by the single-run model instead (same model, same
 result): a negative or non-finite knob force, equal initial speeds (ring not indexed at
@@ -115,11 +115,7 @@ def simulate_batch(params: Union[SynchroParams, Sequence[SynchroParams]],
                 or (profile == 'ramp' and not math.isfinite(runs['rate'][i])):
             fallback.append(i)
             continue
-        if not d.elastic_linkage:
-            link = False
-        else:
-            link = 'massive' if p.linkage.mass_kg > 0.0 else 'massless'
-        groups.setdefault((link, len(d.mu_table)), []).append(i)
+        groups.setdefault((d.elastic_linkage, len(d.mu_table)), []).append(i)
     n_steps = int(math.ceil(duration_s / sample_s))
     results: List[Optional[dict]] = [None] * n
     for (link, table_len), members in groups.items():

@@ -172,8 +172,7 @@ def rhs(y: np.ndarray, c: Context):
     if c.elastic:
         fs = p.kl * (y[X_FK] - y[X_SL]) + p.cl * (y[V_FK] - y[V_SL])
         dy[X_FK] = y[V_FK]
-        if c.elastic == 'massive':
-            dy[V_FK] = (fa - fs) / p.ml
+        dy[V_FK] = (fa - fs) / p.ml
         dy[E_IN] = fa * y[V_FK]
         e_damp = e_damp + p.cl * (y[V_FK] - y[V_SL]) ** 2
     else:

@@ -39,7 +39,7 @@ class BatchEngine(BatchTransitions):
 
     :param rows: per-run parameter values, shape ``(n, len(names))`` (``param_row``)
     :param names: their names
-    :param elastic: False, ``'massive'`` or ``'massless'`` (elastic linkage without mass)
+    :param elastic: whether the linkage is elastic (has stiffness and mass)
     :param table_len: friction table length (0: slip-linear friction)
     :param w_in_rad_s: initial clutch gear speeds
     :param w_out_rad_s: initial output speeds

@@ -57,7 +57,8 @@ class Derived:
         self.neutral_hold_n = d.neutral_hold_force_n if d.kind == 'strut' else breakaway
         self.carried_mass_kg = r.mass_kg + (d.mass_kg if d.kind == 'strut' else 0.0)
         # Sleeve (plus the linkage mass when the linkage is rigid).
-        self.elastic_linkage = lk.stiffness_n_per_m > 0.0
+        # A massless spring in series passes the force unchanged: that is a rigid linkage.
+        self.elastic_linkage = lk.stiffness_n_per_m > 0.0 and lk.mass_kg > 0.0
         self.sleeve_mass_kg = s.mass_kg + (0.0 if self.elastic_linkage else lk.mass_kg)
         self.force_gain = lk.ratio * lk.efficiency
         self.unblock_end_m = s.ring_chamfer_position_m + self.unblock_travel_m

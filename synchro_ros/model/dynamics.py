@@ -74,7 +74,7 @@ class Dynamics:
             fs = lk.stiffness_n_per_m * (y[X_FK] - y[X_SL]) + lk.damping_ns_per_m * (
                 y[V_FK] - y[V_SL])
             dy[X_FK] = y[V_FK]
-            dy[V_FK] = (fa - fs) / lk.mass_kg if lk.mass_kg > 0.0 else 0.0
+            dy[V_FK] = (fa - fs) / lk.mass_kg
             dy[E_IN] = fa * y[V_FK]
             dy[E_DAMP] += lk.damping_ns_per_m * (y[V_FK] - y[V_SL]) ** 2
             self.in_power_at_sleeve = False

@@ -96,7 +96,11 @@ class TwinNode(Node):
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=self.steady)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
-        self.recording = TwinRecording(self, lambda: self.sim_ns)
+        # log_time is the ROS time of reception: simulation time when the twin is the
+        # clock, the node's clock otherwise.
+        self.recording = TwinRecording(
+            self, (lambda: self.sim_ns) if self.values['clock.publish']
+            else (lambda: self.get_clock().now().nanoseconds))
         self._publish_phase(self.sync.phase)
         self.get_logger().info(
             f'{preset.name} twin at {self.values["publish_rate_hz"]:g} Hz, real-time factor '
