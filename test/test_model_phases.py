@@ -238,3 +238,14 @@ def test_massless_elastic_linkage_passes_the_force_like_a_rigid_one():
     a = simulate(pr.params, StepProfile(70.0), pr.initial, 0.05).report
     b = simulate(rigid.params, StepProfile(70.0), rigid.initial, 0.05).report
     assert a['completed'] and a == b
+
+
+@pytest.mark.parametrize('over', [{'linkage.damping_ns_per_m': 5000.0},
+                                  {'linkage.stiffness_n_per_m': 5e6},
+                                  {'driveline.stiffness_nm_per_rad': 5e5}])
+def test_stiff_settings_cap_the_step_and_stay_stable(over):
+    pr = load_preset('passenger_car', over)
+    res = simulate(pr.params, StepProfile(70.0), pr.initial, 0.05)
+    assert res.status == 'running' and res.report['completed']
+    assert res.report['energy_balance_error'] < 0.01
+    assert Derived(pr.params).steps_s()[0] < pr.params.numerics.max_step_s

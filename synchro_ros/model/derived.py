@@ -67,6 +67,33 @@ class Derived:
         self.blocking_margin = mu_design * self.cone_capacity_m / (
             ch.ring_radius_m * self.cot_ring)
         self.ring_heat_capacity_j_per_k = r.mass_kg * p.thermal.specific_heat_j_per_kgk
+        self.p = p
+
+    def steps_s(self, velocity_mode: bool = False) -> tuple:
+        """
+        Return the largest substeps (smooth phases, dog contact) [s].
+
+        The parameters' ``numerics`` steps, capped at 2/|lambda| of the stiffest linear
+        mode (RK4 is stable below about 2.8), so a stiff linkage, servo or driveline
+        cannot make the explicit step diverge.
+        """
+        smooth = min(self.p.numerics.max_step_s, 2.0 / self._fastest_rate(velocity_mode))
+        return smooth, min(self.p.numerics.contact_step_s, smooth)
+
+    def _fastest_rate(self, velocity_mode: bool) -> float:
+        """Return the largest eigenvalue magnitude of the smooth linear modes [1/s]."""
+        p, modes = self.p, []
+        lk, act, dl = p.linkage, p.actuation, p.driveline
+        m_s = self.sleeve_mass_kg
+        if velocity_mode:
+            modes.append((act.servo_stiffness_n_per_m / m_s, act.servo_damping_ns_per_m / m_s))
+        elif self.elastic_linkage:
+            m_r = 1.0 / (1.0 / m_s + 1.0 / lk.mass_kg)
+            modes.append((lk.stiffness_n_per_m / m_r, lk.damping_ns_per_m / m_r))
+        j_inv = 1.0 / (p.output.inertia_kgm2 + p.ring.inertia_kgm2) + 1.0 / dl.inertia_kgm2
+        modes.append((dl.stiffness_nm_per_rad * j_inv, dl.damping_nms_per_rad * j_inv))
+        modes.append((self.detent_nk * self.tan_gamma * self.tan_ramp_fwd / m_s, 0.0))
+        return max(max(k ** 0.5, c) for k, c in modes)
 
 
 def check_consistency(p: Any) -> None:

@@ -49,6 +49,7 @@ class Synchronizer(Dynamics, Transitions):
             raise ConfigError(f'actuation.mode = {actuation_mode!r} is not one of '
                               "['force', 'velocity']")
         self.velocity_mode = actuation_mode == 'velocity'
+        self.h_smooth, self.h_contact = self.d.steps_s(self.velocity_mode)
         self.j_hub_ring = self.p.output.inertia_kgm2 + self.p.ring.inertia_kgm2
         self.reset(initial if initial is not None else InitialState(), mesh_angle_rad, seed)
 
@@ -177,8 +178,7 @@ class Synchronizer(Dynamics, Transitions):
             self._fire_instant()
             if self.status != 'running':
                 return
-        h_max = self.p.numerics.contact_step_s if self.phase in _CONTACT_PHASES else \
-            self.p.numerics.max_step_s
+        h_max = self.h_contact if self.phase in _CONTACT_PHASES else self.h_smooth
         h = min(t_end - self.t, h_max)
         y0 = self.y
         y1 = self._rk4(y0, h)
