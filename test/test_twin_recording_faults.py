@@ -1,0 +1,85 @@
+"""Recording never endangers the twin: unwritable directory, disk full mid-session."""
+
+import errno
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from test_twin_graph import Probe, start_twin, stop_twin
+
+
+def test_unwritable_directory_reports_error_while_the_twin_runs_on(tmp_path):
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a directory')
+    proc = start_twin('/tf1', 'publish_rate_hz:=200', 'recording.enabled:=true',
+                      f'recording.directory:={blocker / "sessions"}', 'real_time_factor:=2.0')
+    probe = Probe('/tf1')
+    statuses = {}
+    probe.node.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda msg: statuses.update({s.name: s for s in msg.status}), 10)
+    try:
+        probe.wait_ready()
+
+        def recording_error():
+            rec = statuses.get('/tf1/synchro_twin/recording')
+            return rec is not None and rec.level == DiagnosticStatus.ERROR
+        assert probe.spin_until(recording_error, 10.0)
+        assert probe.spin_until(lambda: probe.diagnostics, 5.0)
+        assert 'a_file' in statuses['/tf1/synchro_twin/recording'].message
+        assert probe.diag()['recording'] == 'failed'
+        before = len(probe.joints)
+        probe.spin_for(1.0)
+        assert len(probe.joints) > before + 100                   # still publishing
+        probe.push(70.0, 15.0, until=lambda: probe.reports)      # and still shifting
+        assert probe.reports and probe.reports[-1].message.startswith('engaged')
+    finally:
+        probe.close()
+        out = stop_twin(proc)
+    assert 'recording failed' in out and 'Traceback' not in out
+
+
+@pytest.fixture
+def ctx():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def test_disk_full_mid_session_stops_recording_not_the_twin(ctx, tmp_path):
+    from synchro_ros.ros.twin_node import TwinNode
+    node = TwinNode(context=ctx, parameter_overrides=[
+        Parameter('real_time_factor', value=0.0), Parameter('publish_rate_hz', value=500.0),
+        Parameter('recording.enabled', value=True),
+        Parameter('recording.directory', value=str(tmp_path))])
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        assert node.recording.state == 'recording'
+        path = node.recording._recorder.files[0]
+
+        def spin_for(seconds):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.01)
+        spin_for(0.5)
+        mcap_writer = node.recording._recorder._writer._writer   # inject ENOSPC below us
+
+        def no_space(*args, **kwargs):
+            raise OSError(errno.ENOSPC, 'No space left on device')
+        mcap_writer.add_message = no_space
+        t_fail = node.sync.t
+        spin_for(1.0)
+        assert node.recording.state == 'failed'
+        status = node.recording.diagnostic_status('/synchro_twin/recording')
+        assert status.level == DiagnosticStatus.ERROR and 'No space' in status.message
+        assert node.sync.t > t_fail + 0.1 and node.sync.status == 'running'
+        # What was flushed before the failure is still a readable file (or recoverable).
+        assert path.stat().st_size > 0
+    finally:
+        executor.shutdown()
+        node.destroy_node()
