@@ -9,6 +9,8 @@ so offline sessions and the twin's own channels need no rclpy.
 import struct
 from typing import List, Sequence, Tuple
 
+from synchro_ros.errors import SessionFileError
+
 ENCAPSULATION = b'\x00\x01\x00\x00'
 
 
@@ -54,47 +56,59 @@ class Writer:
 
 
 class Reader:
-    """Read CDR primitives written by ``Writer`` (or any ROS 2 publisher)."""
+    """
+    Read CDR primitives (either byte order, as the encapsulation header says).
+
+    Truncated or malformed bytes raise ``SessionFileError``.
+    """
 
     def __init__(self, data: bytes) -> None:
-        if data[:4] != ENCAPSULATION:
-            raise ValueError('not little-endian plain CDR')
+        if len(data) < 4 or data[0] != 0 or data[1] > 1:
+            raise SessionFileError('not a plain CDR message (bad encapsulation header)')
         self.data, self.pos = memoryview(data)[4:], 0
+        self.endian = '<' if data[1] == 1 else '>'
 
     def _align(self, size: int) -> None:
         self.pos += -self.pos % size
 
+    def _take(self, fmt: str, size: int, count: int = 1) -> tuple:
+        self._align(size)
+        try:
+            values = struct.unpack_from(f'{self.endian}{count}{fmt}', self.data, self.pos)
+        except struct.error:
+            raise SessionFileError('CDR message ends too early') from None
+        self.pos += size * count
+        return values
+
     def uint8(self) -> int:
         """Read one byte."""
-        self.pos += 1
-        return self.data[self.pos - 1]
+        return self._take('B', 1)[0]
 
     def uint32(self) -> int:
         """Read an aligned unsigned 32-bit integer."""
-        self._align(4)
-        self.pos += 4
-        return struct.unpack_from('<I', self.data, self.pos - 4)[0]
+        return self._take('I', 4)[0]
 
     def int32(self) -> int:
         """Read an aligned signed 32-bit integer."""
-        self._align(4)
-        self.pos += 4
-        return struct.unpack_from('<i', self.data, self.pos - 4)[0]
+        return self._take('i', 4)[0]
+
+    def float64(self) -> float:
+        """Read an aligned float64."""
+        return self._take('d', 8)[0]
 
     def string(self) -> str:
-        """Read a CDR string."""
+        """Read text: its length counting the terminating NUL, then the bytes."""
         n = self.uint32()
+        if self.pos + n > len(self.data):
+            raise SessionFileError('CDR text runs past the end of the message')
         self.pos += n
-        return bytes(self.data[self.pos - n:self.pos - 1]).decode('utf-8')
+        return bytes(self.data[self.pos - n:self.pos]).rstrip(b'\x00').decode(
+            'utf-8', errors='replace')
 
     def float64_seq(self) -> List[float]:
         """Read a float64 sequence."""
         n = self.uint32()
-        if not n:
-            return []
-        self._align(8)
-        self.pos += 8 * n
-        return list(struct.unpack_from(f'<{n}d', self.data, self.pos - 8 * n))
+        return list(self._take('d', 8, n)) if n else []
 
 
 def _stamp(w: Writer, stamp_ns: int) -> None:
@@ -117,6 +131,11 @@ def decode_string(data: bytes) -> str:
 def encode_float64(value: float) -> bytes:
     """Return std_msgs/msg/Float64."""
     return ENCAPSULATION + struct.pack('<d', value)
+
+
+def decode_float64(data: bytes) -> float:
+    """Read std_msgs/msg/Float64."""
+    return Reader(data).float64()
 
 
 def encode_float64_array(values: Sequence[float]) -> bytes:
@@ -177,3 +196,12 @@ def encode_diagnostic_status(level: int, name: str, message: str, hardware_id: s
         w.string(key)
         w.string(value)
     return w.bytes()
+
+
+def decode_diagnostic_status(data: bytes) -> Tuple[int, str, str, str, List[Tuple[str, str]]]:
+    """Read diagnostic_msgs/msg/DiagnosticStatus: (level, name, message, hardware_id, values)."""
+    r = Reader(data)
+    level = r.uint8()
+    name, message, hardware_id = r.string(), r.string(), r.string()
+    return level, name, message, hardware_id, [(r.string(), r.string())
+                                               for _ in range(r.uint32())]

@@ -16,6 +16,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk, StreamReader
 
 from synchro_ros.errors import SessionFileError
+from synchro_ros.io import cdr
 from synchro_ros.io.session_writer import SessionWriter, WriterConfig
 
 
@@ -258,39 +259,6 @@ class DiagnosticStatusData:
     values: List[Tuple[str, str]]
 
 
-class _Cdr:
-    """Minimal CDR reader for strings and uint32 (enough for DiagnosticStatus)."""
-
-    def __init__(self, data: bytes) -> None:
-        if len(data) < 4:
-            raise SessionFileError('CDR message shorter than its header')
-        self._data = data
-        self._endian = '<' if data[1] & 1 else '>'
-        self._pos = 4
-
-    def _align(self, size: int) -> None:
-        self._pos += (-(self._pos - 4)) % size
-
-    def uint8(self) -> int:
-        value = self._data[self._pos]
-        self._pos += 1
-        return value
-
-    def uint32(self) -> int:
-        self._align(4)
-        (value,) = struct.unpack_from(self._endian + 'I', self._data, self._pos)
-        self._pos += 4
-        return value
-
-    def string(self) -> str:
-        length = self.uint32()
-        raw = self._data[self._pos:self._pos + length]
-        if len(raw) != length:
-            raise SessionFileError('CDR string runs past the end of the message')
-        self._pos += length
-        return raw.rstrip(b'\x00').decode('utf-8', errors='replace')
-
-
 def decode_diagnostic_status(data: bytes) -> DiagnosticStatusData:
     """
     Decode CDR bytes of diagnostic_msgs/msg/DiagnosticStatus without ROS.
@@ -299,11 +267,5 @@ def decode_diagnostic_status(data: bytes) -> DiagnosticStatusData:
     :return: level, name, message, hardware_id and the key-value list.
     :raises SessionFileError: if the bytes are too short.
     """
-    try:
-        cdr = _Cdr(data)
-        level = cdr.uint8()
-        name, message, hardware_id = cdr.string(), cdr.string(), cdr.string()
-        values = [(cdr.string(), cdr.string()) for _ in range(cdr.uint32())]
-    except (struct.error, IndexError) as exc:
-        raise SessionFileError(f'bad DiagnosticStatus CDR: {exc}') from exc
+    level, name, message, hardware_id, values = cdr.decode_diagnostic_status(data)
     return DiagnosticStatusData(level, name, message, hardware_id, values)

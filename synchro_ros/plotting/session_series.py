@@ -3,73 +3,24 @@ Shift-diagram data from an MCAP session of the twin (no ROS needed).
 
 Reads ``<ns>/joint_states`` (sleeve position and effort = axial force, clutch_gear and
 output_shaft velocity, clutch_gear effort = cone torque), ``<ns>/shift_force`` (knob
-force, held between commands), ``<ns>/phase`` and ``<ns>/shift_report``. The CDR
-layouts of these standard messages are decoded here (little or big endian, XCDR1 as
-rosbag2 stores them). Times are the joint states' ``header.stamp`` (simulation time);
-phase changes, which carry no stamp, are placed by their log time on that time base.
+force, held between commands), ``<ns>/phase`` and ``<ns>/shift_report``, decoded by
+:mod:`synchro_ros.io.cdr` (either byte order). Times are the joint states'
+``header.stamp`` (simulation time); phase changes, which carry no stamp, are placed by their log time on that time base.
 The twin publishes no ring temperature, so that panel stays empty.
 """
 
 from dataclasses import dataclass
-import struct
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from synchro_ros.errors import ConfigError, SessionFileError
+from synchro_ros.errors import ConfigError
+from synchro_ros.io import cdr
 from synchro_ros.io.session_reader import decode_diagnostic_status, iter_messages
 from synchro_ros.plotting.diagram import build, DiagramData, phase_spans
 
 SETTLE_S = 0.05   # shown after the shift report
 LEAD_S = 0.02     # shown before the first free fly
-
-
-class CdrReader:
-    """Sequential reader of one CDR message (after its 4-byte encapsulation header)."""
-
-    def __init__(self, data: bytes) -> None:
-        if len(data) < 4:
-            raise SessionFileError('CDR message shorter than its header')
-        self.data = data
-        self.endian = '<' if data[1] & 1 else '>'
-        self.pos = 4
-
-    def _take(self, fmt: str, size: int) -> Any:
-        self.pos += (-(self.pos - 4)) % size
-        value = struct.unpack_from(self.endian + fmt, self.data, self.pos)
-        self.pos += size * len(fmt)
-        return value[0] if len(value) == 1 else value
-
-    def int32(self) -> int:
-        """Read an int32."""
-        return self._take('i', 4)
-
-    def uint32(self) -> int:
-        """Read a uint32."""
-        return self._take('I', 4)
-
-    def float64(self) -> float:
-        """Read a float64."""
-        return self._take('d', 8)
-
-    def string(self) -> str:
-        """Read a CDR text field; its length counts the terminating NUL."""
-        length = self.uint32()
-        raw = self.data[self.pos:self.pos + length]
-        if len(raw) != length:
-            raise SessionFileError('CDR string runs past the end of the message')
-        self.pos += length
-        return raw.rstrip(b'\x00').decode('utf-8', errors='replace')
-
-    def float64_seq(self) -> List[float]:
-        """Read a sequence of float64."""
-        count = self.uint32()
-        if count == 0:
-            return []
-        self.pos += (-(self.pos - 4)) % 8
-        values = struct.unpack_from(f'{self.endian}{count}d', self.data, self.pos)
-        self.pos += 8 * count
-        return list(values)
 
 
 @dataclass(frozen=True)
@@ -89,31 +40,8 @@ def decode_joint_state(data: bytes) -> JointSample:
 
     :raises SessionFileError: for truncated bytes
     """
-    try:
-        cdr = CdrReader(data)
-        sec, nanosec = cdr.int32(), cdr.uint32()
-        cdr.string()
-        names = [cdr.string() for _ in range(cdr.uint32())]
-        return JointSample(sec + nanosec * 1e-9, names, cdr.float64_seq(), cdr.float64_seq(),
-                           cdr.float64_seq())
-    except struct.error as exc:
-        raise SessionFileError(f'bad JointState CDR: {exc}') from exc
-
-
-def decode_string(data: bytes) -> str:
-    """Decode CDR bytes of std_msgs/msg/String."""
-    try:
-        return CdrReader(data).string()
-    except struct.error as exc:
-        raise SessionFileError(f'bad String CDR: {exc}') from exc
-
-
-def decode_float64(data: bytes) -> float:
-    """Decode CDR bytes of std_msgs/msg/Float64."""
-    try:
-        return CdrReader(data).float64()
-    except struct.error as exc:
-        raise SessionFileError(f'bad Float64 CDR: {exc}') from exc
+    stamp_ns, names, position, velocity, effort = cdr.decode_joint_state(data)
+    return JointSample(stamp_ns * 1e-9, names, position, velocity, effort)
 
 
 def _value(text: str) -> Any:
@@ -177,7 +105,7 @@ def from_session(path: str, namespace: Optional[str] = None, shift: int = 1) -> 
     :raises SessionFileError: if the file cannot be read
     """
     msgs = _messages(path, namespace)
-    phases = [(t, decode_string(d)) for t, d in msgs['phase']]
+    phases = [(t, cdr.decode_string(d)) for t, d in msgs['phase']]
     reports = [(t, decode_diagnostic_status(d)) for t, d in msgs['shift_report']]
     lo, hi = _window([t for t, _ in reports], phases, shift)
     joints = [(t, decode_joint_state(d)) for t, d in msgs['joint_states']
@@ -188,7 +116,7 @@ def from_session(path: str, namespace: Optional[str] = None, shift: int = 1) -> 
     stamp = np.array([j.stamp_s for _, j in joints])
     t0 = stamp[0]
     columns = _joint_columns([j for _, j in joints])
-    columns['knob_force_n'] = _held([(t, decode_float64(d)) for t, d in msgs['shift_force']],
+    columns['knob_force_n'] = _held([(t, cdr.decode_float64(d)) for t, d in msgs['shift_force']],
                                     log)
     names = _phase_at(phases, log)
     report = None
