@@ -5,8 +5,8 @@ Reads ``<ns>/joint_states`` (sleeve position and effort = axial force, clutch_ge
 output_shaft velocity, clutch_gear effort = cone torque), ``<ns>/shift_force`` (knob
 force, held between commands), ``<ns>/phase`` and ``<ns>/shift_report``, decoded by
 :mod:`synchro_ros.io.cdr` (either byte order). Times are the joint states'
-``header.stamp`` (simulation time); phase changes, which carry no stamp, are placed by their log time on that time base.
-The twin publishes no ring temperature, so that panel stays empty.
+``header.stamp`` (simulation time); phase changes, which carry no stamp, are placed
+by their log time on that time base. The twin publishes no ring temperature, so that panel stays empty.
 """
 
 from dataclasses import dataclass
