@@ -6,7 +6,8 @@ output_shaft velocity, clutch_gear effort = cone torque), ``<ns>/shift_force`` (
 force, held between commands), ``<ns>/phase`` and ``<ns>/shift_report``, decoded by
 :mod:`synchro_ros.io.cdr` (either byte order). Times are the joint states'
 ``header.stamp`` (simulation time); phase changes, which carry no stamp, are placed
-by their log time on that time base. The twin publishes no ring temperature, so that panel stays empty.
+by their log time on that time base. The twin publishes no ring temperature, so that
+panel stays empty.
 """
 
 from dataclasses import dataclass
