@@ -119,14 +119,6 @@ def test_node_value_checks_name_range_and_value() -> None:
 
 
 # ------------------------------------------------------------------ the node
-@pytest.fixture
-def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.try_shutdown(context=context)
-
-
 def make_twin(ctx, **overrides):
     from synchro_ros.ros.twin_node import TwinNode
     params = [Parameter(k, value=v) for k, v in overrides.items()]

@@ -4,8 +4,6 @@ import errno
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from test_twin_graph import Probe, start_twin, stop_twin
@@ -40,14 +38,6 @@ def test_unwritable_directory_reports_error_while_the_twin_runs_on(tmp_path):
         probe.close()
         out = stop_twin(proc)
     assert 'recording failed' in out and 'Traceback' not in out
-
-
-@pytest.fixture
-def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.try_shutdown(context=context)
 
 
 def test_disk_full_mid_session_stops_recording_not_the_twin(ctx, tmp_path):
