@@ -38,18 +38,11 @@ install: $(INSTALL_STAMP)
 # Serialise pip runs when several checkouts' make share one venv at the same time.
 LOCK := $(shell command -v flock >/dev/null 2>&1 && echo flock $(VENV)/.pip.lock)
 
-# Without ensurepip (Debian/Ubuntu without python3-venv): try virtualenv, then a venv
-# without pip bootstrapped by the official get-pip.py.
-GET_PIP_URL ?= https://bootstrap.pypa.io/get-pip.py
+# Without ensurepip (Debian/Ubuntu without python3-venv): try virtualenv.
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || { \
-	  echo "make: '$(PYTHON) -m venv' failed (no ensurepip?), trying fallbacks" >&2; \
-	  rm -rf $(VENV); \
-	  $(PYTHON) -m virtualenv $(VENV) || { \
-	    rm -rf $(VENV) && $(PYTHON) -m venv --without-pip $(VENV) && \
-	    $(PYTHON) -c "import urllib.request as u; u.urlretrieve('$(GET_PIP_URL)', \
-	      '$(VENV)/get-pip.py')" && \
-	    $(BIN)/python $(VENV)/get-pip.py && rm -f $(VENV)/get-pip.py; }; } || { \
+	  echo "make: '$(PYTHON) -m venv' failed (no ensurepip?), trying virtualenv" >&2; \
+	  rm -rf $(VENV); $(PYTHON) -m virtualenv $(VENV); } || { \
 	  rm -rf $(VENV); \
 	  echo "make: cannot create $(VENV): install python3-venv (or virtualenv)" >&2; \
 	  exit 1; }
