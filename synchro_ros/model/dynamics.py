@@ -141,7 +141,12 @@ class Dynamics:
         self.cone_static_capacity = self.p.cone.static_friction_coefficient * f_cone * \
             d.cone_capacity_m
         self._cone_report(f, f_cone, t_cone, power, dy)
-        f['hub_lug_normal_n'] = abs(t_cone) / self.p.chamfer.ring_radius_m
+        # Before unblocking the ring lugs carry the cone torque to the hub; after it,
+        # the sleeve tooth flanks between the ring teeth do (their friction, mu_i times
+        # a few newtons, is neglected).
+        carrier = 'ring_chamfer_normal_n' if self.phase >= Phase.SECOND_FREE_FLY else \
+            'hub_lug_normal_n'
+        f[carrier] = abs(t_cone) / self.p.chamfer.ring_radius_m
         f['hub_boost_force_n'] = f_cone - max(f_axial, 0.0)
         dy[W_SR] = dy[W_O]
 
