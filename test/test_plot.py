@@ -237,3 +237,18 @@ def test_foxglove_layout_is_installed():
     finally:
         os.chdir(cwd)
     assert 'foxglove/synchro_twin_layout.json' in files['share/synchro_ros/foxglove']
+
+
+def test_offline_session_diagram_has_the_resimulated_ring_temperature(tmp_path):
+    path = tmp_path / 'run.mcap'
+    assert sim.main(['--mesh-angle', '0.05', '--mcap', str(path), '--json']) == 0
+    pr = load_preset('passenger_car')
+    res = simulate(pr.params, StepProfile(pr.knob_force_n), pr.initial, 0.05)
+    data = session_series.from_session(str(path))
+    temperature = data.series['ring_temperature_k']
+    assert np.isfinite(temperature).all()
+    n = len(temperature)
+    # The session starts at t = 0 like the run: the re-simulated temperature is the run's.
+    np.testing.assert_allclose(temperature, res.states['ring_temperature_k'][:n], rtol=1e-12)
+    assert data.series['knob_force_n'][-1] == pr.knob_force_n
+    assert any('re-simulating' in note for note in data.notes)

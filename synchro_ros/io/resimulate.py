@@ -12,11 +12,11 @@ magnitude of that signal in the recording) fails.
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, Iterator, List, Optional, Tuple
 
 from synchro_ros.errors import SessionFileError
 from synchro_ros.io import cdr, session_reader, twin_session
-from synchro_ros.model import Command, Synchronizer
+from synchro_ros.model import Command, StepResult, Synchronizer
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 STAMP_MATCH_S = 1e-7
@@ -100,11 +100,30 @@ def resimulate(path: Path, overrides: Optional[dict] = None) -> ResimulationResu
     :raises SessionFileError: if the file lacks what re-simulation needs
     """
     configs, commands, joints, reports = _collect(Path(path))
-    configs.sort(key=lambda c: c['time_offset_s'])
-    commands.sort(key=lambda c: c[0])
     states: Dict[int, Tuple[List[float], List[float], List[float]]] = {}
     new_reports: List[Dict[str, object]] = []
     result = ResimulationResult({})
+    for t_end_s, res in replay(configs, commands, overrides):
+        result.steps += 1
+        states[_key(t_end_s)] = twin_session.joint_arrays(res.state, res.forces)
+        if res.report is not None:
+            new_reports.append(res.report)
+    result.segments = len(configs)
+    _compare_joints(result, joints, states)
+    _compare_reports(result, reports, new_reports)
+    return result
+
+
+def replay(configs: list, commands: list, overrides: Optional[dict] = None,
+           with_start: bool = False) -> Iterator[Tuple[float, StepResult]]:
+    """
+    Yield (twin simulation time at the step's end [s], step result) for every step.
+
+    Each configuration starts a fresh model; the commands of its segment follow.
+    ``with_start`` also yields each fresh model's state before its first step.
+    """
+    configs = sorted(configs, key=lambda c: c['time_offset_s'])
+    commands = sorted(commands, key=lambda c: c[0])
     for k, cfg in enumerate(configs):
         t0 = cfg['time_offset_s']
         t1 = configs[k + 1]['time_offset_s'] if k + 1 < len(configs) else math.inf
@@ -113,18 +132,29 @@ def resimulate(path: Path, overrides: Optional[dict] = None) -> ResimulationResu
             params = type(params).from_mapping(overrides, base=params)
         sync = Synchronizer(params, cfg['initial_state'], cfg['mesh_angle_rad'],
                             cfg['seed'], cfg['actuation_mode'])
-        result.segments += 1
+        if with_start:
+            yield t0, StepResult(0.0, sync.phase, tuple(sync.y), dict(sync.f))
         for t_start, dt, knob, vel in commands:
-            if not t0 - STAMP_MATCH_S <= t_start < t1 - STAMP_MATCH_S:
-                continue
-            res = sync.step(dt, Command(knob, vel))
-            result.steps += 1
-            states[_key(t0 + res.time_s)] = twin_session.joint_arrays(res.state, res.forces)
-            if res.report is not None:
-                new_reports.append(res.report)
-    _compare_joints(result, joints, states)
-    _compare_reports(result, reports, new_reports)
-    return result
+            if t0 - STAMP_MATCH_S <= t_start < t1 - STAMP_MATCH_S:
+                res = sync.step(dt, Command(knob, vel))
+                yield t0 + res.time_s, res
+
+
+def session_states(path: Path) -> Dict[int, StepResult]:
+    """
+    Re-simulate a session; return every step result keyed by ``stamp_key(end time)``.
+
+    Gives what the session does not record (ring temperature, every force).
+
+    :raises SessionFileError: if the file cannot be re-simulated
+    """
+    configs, commands, _, _ = _collect(Path(path))
+    return {_key(t): res for t, res in replay(configs, commands, with_start=True)}
+
+
+def stamp_key(t_s: float) -> int:
+    """Return the key of ``session_states`` for a simulation time [s]."""
+    return _key(t_s)
 
 
 def _key(t_s: float) -> int:

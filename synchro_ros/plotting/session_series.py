@@ -123,10 +123,28 @@ def from_session(path: str, namespace: Optional[str] = None, shift: int = 1) -> 
     report = None
     if reports:
         report = {k: _value(v) for k, v in reports[shift - 1][1].values}
+    note = _add_resimulated(path, stamp, columns)
     data = build(stamp - t0, columns, phase_spans(stamp - t0, names), _title(path, shift), report)
-    data.notes.append('session: ring temperature is not published; knob force = shift_force '
-                      'commands held; time = joint_states stamp')
+    data.notes.append(note)
     return data
+
+
+def _add_resimulated(path: str, stamp: np.ndarray, columns: Dict[str, np.ndarray]) -> str:
+    """Fill ring temperature and the applied knob force from a re-simulation, if possible."""
+    from synchro_ros.errors import SessionFileError
+    from synchro_ros.io import resimulate
+    try:
+        states = resimulate.session_states(path)
+    except SessionFileError:
+        return ('session: ring temperature is not published; knob force = shift_force '
+                'commands held; time = joint_states stamp')
+    rows = [states.get(resimulate.stamp_key(t)) for t in stamp]
+    columns['ring_temperature_k'] = np.array(
+        [r.value('ring_temperature_k') if r else np.nan for r in rows])
+    columns['knob_force_n'] = np.array(
+        [r.forces['knob_force_n'] if r else np.nan for r in rows])
+    return ('session: ring temperature and knob force from re-simulating the recorded '
+            'steps; time = joint_states stamp')
 
 
 def _title(path: str, shift: int) -> str:
