@@ -3,24 +3,32 @@ Benchmark synchro_twin on the live graph (figures, not assertions).
 
 Prints, measured side by side in one run:
 
-- real-time factor achieved over 30 s (simulated stamp span / wall span at the probe);
-- p50/p99 joint_states inter-arrival interval at 500 Hz and 1 kHz;
+- real-time factor achieved over 30 s at 500 Hz and over 60 s at 1 kHz (simulated
+  stamp span / wall span at the probe);
+- p50/p99 joint_states inter-arrival interval at 500 Hz and 1 kHz at the probe, and at
+  1 kHz the publish interval seen by the twin itself (a publish-time log);
 - CPU share of one core of the twin at 1 kHz and of a bare rclpy node publishing the
   same 5-joint JointState at 1 kHz from a steady timer (and their ratio);
+- CPU of the twin at 1 kHz with ``recording.enabled:=true`` (a temporary directory)
+  against the twin without;
 - command-to-effect latency from another process: publish a knob force, wait for the
   first joint_states whose sleeve effort shows it (rigid linkage), p50/p99;
 - the real-time factor while another process floods ``shift_force``.
 
 Run: ``AMENT_PREFIX_PATH=.venv ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=85
-.venv/bin/python benchmarks/bench_twin.py [--rtf-duration 30] [--window 10]``.
+.venv/bin/python benchmarks/bench_twin.py [--rtf-duration 30] [--duration-1k 60]
+[--window 10]``. The machine load is printed with the figures.
 """
 
 import argparse
+import json
 import os
 import signal
 import statistics
+import struct
 import subprocess
 import sys
+import tempfile
 import time
 from typing import Dict, List, Optional
 
@@ -30,12 +38,18 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+STAMP = struct.Struct('<iI')
 JOINTS = ['clutch_gear', 'synchro_ring', 'sleeve', 'output_shaft', 'driveline']
 
 
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
 def start(cmd: List[str]) -> subprocess.Popen:
-    """Start a child in its own process group."""
-    return subprocess.Popen(cmd, env=dict(os.environ), start_new_session=True,
+    """Start a child in its own process group (the package from this source tree)."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [REPO_ROOT, env.get('PYTHONPATH')]))
+    return subprocess.Popen(cmd, env=env, start_new_session=True, cwd=REPO_ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -75,14 +89,18 @@ def percentile(values: List[float], q: float) -> float:
 class Probe:
     """Subscriber and command publisher in a private context."""
 
-    def __init__(self, topic: str, command_topic: Optional[str] = None) -> None:
+    def __init__(self, topic: str, command_topic: Optional[str] = None,
+                 raw: bool = False) -> None:
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node('bench_probe', context=self.ctx)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.samples: List[tuple] = []
-        self.node.create_subscription(JointState, topic, self._on_msg, 100)
+        # raw: only the stamp is read from the CDR bytes, so the probe (Python too, on
+        # the same cores) costs less and disturbs the intervals it measures less.
+        self.node.create_subscription(JointState, topic,
+                                      self._on_raw if raw else self._on_msg, 100, raw=raw)
         self.pub = self.node.create_publisher(Float64, command_topic, 10) \
             if command_topic else None
 
@@ -90,6 +108,10 @@ class Probe:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         effort = msg.effort[2] if len(msg.effort) > 2 else 0.0
         self.samples.append((time.perf_counter(), stamp, effort))
+
+    def _on_raw(self, data: bytes) -> None:
+        sec, nanosec = STAMP.unpack_from(data, 4)   # after the CDR encapsulation header
+        self.samples.append((time.perf_counter(), sec + nanosec * 1e-9, 0.0))
 
     def spin_for(self, seconds: float) -> None:
         end = time.perf_counter() + seconds
@@ -113,7 +135,7 @@ def measure_stream(cmd: List[str], topic: str, window_s: float, warmup_s: float 
                    ) -> Dict[str, float]:
     """Run a publisher process; measure intervals, simulated rate and its CPU share."""
     proc = start(cmd)
-    probe = Probe(topic)
+    probe = Probe(topic, raw=True)
     try:
         probe.wait_first()
         probe.spin_for(warmup_s)
@@ -223,10 +245,39 @@ def bare_publisher(rate_hz: float) -> int:
     return 0
 
 
+def instrumented_twin(stats_path: str, ros_args: List[str]) -> int:
+    """
+    Run synchro_twin with a publish-time log; write its intervals to ``stats_path``.
+
+    The wrapper adds one ``perf_counter()`` per publish period: the intervals seen by
+    the twin itself, free of the probe's own scheduling delays.
+    """
+    from synchro_ros.ros import twin_node
+    stamps: List[float] = []
+    advance = twin_node.TwinNode._advance
+
+    def timed_advance(self, command) -> None:
+        advance(self, command)
+        stamps.append(time.perf_counter())
+
+    twin_node.TwinNode._advance = timed_advance
+    code = twin_node.main(ros_args)
+    stamps = [t for t in stamps if t > stamps[0] + 2.0]   # past the warm-up
+    intervals = [b - a for a, b in zip(stamps, stamps[1:])]
+    with open(stats_path, 'w') as out:
+        json.dump({'p50_ms': percentile(intervals, 0.5) * 1e3,
+                   'p99_ms': percentile(intervals, 0.99) * 1e3,
+                   'max_ms': max(intervals) * 1e3, 'n': len(intervals)}, out)
+    return code
+
+
 def main() -> int:
     """Run every measurement and print the figures."""
+    if sys.argv[1:2] == ['--instrumented-twin']:
+        return instrumented_twin(sys.argv[2], sys.argv[3:])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--rtf-duration', type=float, default=30.0)
+    parser.add_argument('--rtf-duration', type=float, default=30.0, help='500 Hz run [s]')
+    parser.add_argument('--duration-1k', type=float, default=60.0, help='1 kHz run [s]')
     parser.add_argument('--window', type=float, default=10.0)
     parser.add_argument('--latency-samples', type=int, default=200)
     parser.add_argument('--bare-publisher', type=float, help=argparse.SUPPRESS)
@@ -234,17 +285,27 @@ def main() -> int:
     if args.bare_publisher:
         return bare_publisher(args.bare_publisher)
     print(f'synchro_twin benchmark (ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}, '
-          f'{os.cpu_count()} CPUs)', flush=True)
+          f'{os.cpu_count()} CPUs, load {load()})', flush=True)
     r = measure_stream(twin_cmd('/bench500', 'publish_rate_hz:=500'), '/bench500/joint_states',
                        args.rtf_duration)
     print(f'real-time factor over {args.rtf_duration:g} s at 500 Hz: {r["rtf"]:.4f} '
           f'(goal 1.00 +- 0.01); rate {r["rate_hz"]:.1f} Hz', flush=True)
     print(f'500 Hz publish interval: p50 {r["p50_ms"]:.3f} ms, p99 {r["p99_ms"]:.3f} ms, '
           f'max {r["max_ms"]:.1f} ms; twin CPU {100 * r["cpu"]:.1f} % of a core', flush=True)
-    twin = measure_stream(twin_cmd('/bench1k', 'publish_rate_hz:=1000'),
-                          '/bench1k/joint_states', args.window)
+    with tempfile.TemporaryDirectory() as tmp:
+        stats = os.path.join(tmp, 'stats.json')
+        cmd = [sys.executable, os.path.abspath(__file__), '--instrumented-twin', stats,
+               *twin_cmd('/bench1k', 'publish_rate_hz:=1000')[3:]]
+        twin = measure_stream(cmd, '/bench1k/joint_states', args.duration_1k)
+        with open(stats) as f:
+            inside = json.load(f)
+    print(f'real-time factor over {args.duration_1k:g} s at 1 kHz: {twin["rtf"]:.4f} '
+          f'(goal 1.00 +- 0.01); load {load()}', flush=True)
     print(f'1 kHz publish interval: p50 {twin["p50_ms"]:.3f} ms, p99 {twin["p99_ms"]:.3f} ms, '
           f'max {twin["max_ms"]:.1f} ms; rate {twin["rate_hz"]:.1f} Hz, rtf {twin["rtf"]:.4f}',
+          flush=True)
+    print(f'1 kHz publish interval at the twin itself: p50 {inside["p50_ms"]:.3f} ms, p99 '
+          f'{inside["p99_ms"]:.3f} ms, max {inside["max_ms"]:.1f} ms (goal p99 <= 2 ms)',
           flush=True)
     bare = measure_stream([sys.executable, os.path.abspath(__file__), '--bare-publisher',
                            '1000'], '/bench_bare/joint_states', args.window)
@@ -252,15 +313,29 @@ def main() -> int:
           f'{100 * bare["cpu"]:.1f} % of a core; ratio {twin["cpu"] / bare["cpu"]:.2f}x '
           f'(goal <= 1.5x); bare p50 {bare["p50_ms"]:.3f} ms, p99 {bare["p99_ms"]:.3f} ms',
           flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = measure_stream(twin_cmd('/bench_rec', 'publish_rate_hz:=1000',
+                                      'recording.enabled:=true', f'recording.directory:={tmp}'),
+                             '/bench_rec/joint_states', args.window)
+        size = sum(os.path.getsize(os.path.join(tmp, f)) for f in os.listdir(tmp))
+    print(f'CPU at 1 kHz with recording on: {100 * rec["cpu"]:.1f} % of a core, '
+          f'{rec["cpu"] / twin["cpu"] - 1:+.1%} against the twin without (goal <= +30 %); '
+          f'rtf {rec["rtf"]:.4f}, p99 {rec["p99_ms"]:.3f} ms, {size / 1e6:.1f} MB written; '
+          f'load {load()}', flush=True)
     lat = measure_latency(args.latency_samples, 1000.0)
     print(f'command-to-effect latency at 1 kHz ({lat["n"]} samples): p50 {lat["p50_ms"]:.2f} '
           f'ms, p99 {lat["p99_ms"]:.2f} ms, max {lat["max_ms"]:.1f} ms', flush=True)
     burst = measure_burst(args.window)
     print(f'command burst of {burst["rate"]:.0f} commands/s from another process: twin '
-          f'real-time factor {burst["rtf"]:.4f}', flush=True)
+          f'real-time factor {burst["rtf"]:.4f}; load {load()}', flush=True)
     if statistics.fmean([r['rtf'], twin['rtf']]) < 0.99:
         print('note: the twin fell behind real time on this machine', flush=True)
     return 0
+
+
+def load() -> str:
+    """Return the 1/5/15-minute load averages (other work shares the cores)."""
+    return '/'.join(f'{x:.2f}' for x in os.getloadavg())
 
 
 if __name__ == '__main__':

@@ -8,6 +8,7 @@ overruns. The wall-clock interval itself is never integrated. Topics, QoS, servi
 and parameters: docs/interfaces.md.
 """
 
+import gc
 import math
 import signal
 import sys
@@ -51,8 +52,9 @@ FAST_TICK_S = 0.001     # real_time_factor 0: timer period ...
 FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick
 REPORT_LEVEL = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
                 'ERROR': DiagnosticStatus.ERROR}
-USAGE = ('usage: synchro_twin [--help] [--ros-args -p NAME:=VALUE ... '
-         '-r __ns:=/NAMESPACE --params-file FILE]\n'
+USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--ros-args '
+         '-p NAME:=VALUE ... -r __ns:=/NAMESPACE --params-file FILE]\n'
+         '--namespaces runs one twin per namespace in this process (one executor).\n'
          'The synchronizer digital twin. Parameters and topics: README.md, '
          'docs/interfaces.md.')
 
@@ -99,8 +101,7 @@ class TwinNode(Node):
         # log_time is the ROS time of reception: simulation time when the twin is the
         # clock, the node's clock otherwise.
         self.recording = TwinRecording(
-            self, (lambda: self.sim_ns) if self.values['clock.publish']
-            else (lambda: self.get_clock().now().nanoseconds))
+            self, (lambda: self.sim_ns) if self.values['clock.publish'] else self._ros_now_ns)
         self._publish_phase(self.sync.phase)
         self.get_logger().info(
             f'{preset.name} twin at {self.values["publish_rate_hz"]:g} Hz, real-time factor '
@@ -166,6 +167,12 @@ class TwinNode(Node):
     def _now_s() -> float:
         # CLOCK_MONOTONIC, the clock of the steady timer, without a Time object per call.
         return time.monotonic()
+
+    def _ros_now_ns(self) -> int:
+        # The node's ROS time, called for every recorded message: without /clock it is
+        # the system clock, read without building a Time object (1000s of calls a second).
+        clock = self.get_clock()
+        return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
 
     def _on_force(self, msg: Float64) -> None:
         self._offer('force', msg.data)
@@ -375,6 +382,38 @@ class TwinNode(Node):
         self.recording.stop()
 
 
+def _parse_namespaces(extra: List[str]) -> Optional[List[str]]:
+    """
+    Return the namespaces of ``--namespaces /a,/b`` (None without the option).
+
+    :param extra: the non-ROS arguments.
+    :raises ValueError: for anything else, or a bad or repeated namespace.
+    """
+    if not extra:
+        return None
+    if len(extra) == 2 and extra[0] == '--namespaces':
+        value = extra[1]
+    elif len(extra) == 1 and extra[0].startswith('--namespaces='):
+        value = extra[0].split('=', 1)[1]
+    else:
+        raise ValueError(f'unknown argument(s) {" ".join(extra)} (parameters go after '
+                         '--ros-args: -p NAME:=VALUE)')
+    names = ['/' + n.strip().strip('/') for n in value.split(',') if n.strip()]
+    if not names or any(n == '/' for n in names) or len(set(names)) != len(names):
+        raise ValueError(f'--namespaces {value!r}: give distinct namespaces, e.g. /s1,/s2')
+    return names
+
+
+def _settle_gc() -> None:
+    # After setup (rclpy, numpy, scipy, the model) the heap holds some 10^5 long-lived
+    # objects; a full collection walks them all and shows as a multi-millisecond pause
+    # in the 1 kHz stream. Freeze them out of the collector and collect the young
+    # generations less often (the tick allocates little that forms cycles).
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(50_000, 50, 100)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_twin`` until SIGINT or SIGTERM; exit 2 for an invalid parameter."""
     argv = list(sys.argv if argv is None else ['synchro_twin', *argv])
@@ -382,9 +421,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if extra in (['-h'], ['--help']):
         print(USAGE)
         return 0
-    if extra:
-        print(f'synchro_twin: unknown argument(s) {" ".join(extra)} (parameters go after '
-              '--ros-args: -p NAME:=VALUE)', file=sys.stderr)
+    try:
+        namespaces = _parse_namespaces(extra)
+    except ValueError as err:
+        print(f'synchro_twin: {err}', file=sys.stderr)
         return 2
     stop = threading.Event()
     try:
@@ -394,21 +434,33 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    nodes: List[TwinNode] = []
     try:
-        node = TwinNode()
+        for namespace in namespaces or [None]:
+            nodes.append(TwinNode() if namespace is None else TwinNode(namespace=namespace))
     except SynchroError as err:
         print(f'synchro_twin: {err}', file=sys.stderr)
+        for node in nodes:
+            node.close()
+            node.destroy_node()
         rclpy.try_shutdown()
         return 2
     executor = SingleThreadedExecutor()
-    executor.add_node(node)
+    for node in nodes:
+        executor.add_node(node)
+    _settle_gc()
     try:
+        # No timeout: with one, rclpy builds and destroys a timeout Timer on every
+        # wake-up (1000 a second at 1 kHz). The stepping timer (and the 1 Hz
+        # diagnostics timer) wakes the loop, so a signal is seen within a second.
         while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once()
     finally:
-        node.close()
+        for node in nodes:
+            node.close()
         executor.shutdown()
-        node.destroy_node()
+        for node in nodes:
+            node.destroy_node()
         rclpy.try_shutdown()
     return 0
 
