@@ -103,7 +103,8 @@ def resimulate(path: Path, overrides: Optional[dict] = None) -> ResimulationResu
     states: Dict[int, Tuple[List[float], List[float], List[float]]] = {}
     new_reports: List[Dict[str, object]] = []
     result = ResimulationResult({})
-    for t_end_s, res in replay(configs, commands, overrides):
+    data_end = max((j[0] for j in joints), default=0) * 1e-9
+    for t_end_s, res in replay(configs, commands, overrides, data_end_s=data_end):
         result.steps += 1
         states[_key(t_end_s)] = twin_session.joint_arrays(res.state, res.forces)
         if res.report is not None:
@@ -115,11 +116,14 @@ def resimulate(path: Path, overrides: Optional[dict] = None) -> ResimulationResu
 
 
 def replay(configs: list, commands: list, overrides: Optional[dict] = None,
-           with_start: bool = False) -> Iterator[Tuple[float, StepResult]]:
+           with_start: bool = False, data_end_s: float = math.inf
+           ) -> Iterator[Tuple[float, StepResult]]:
     """
     Yield (twin simulation time at the step's end [s], step result) for every step.
 
-    Each configuration starts a fresh model; the commands of its segment follow.
+    Each configuration starts a fresh model; each command record of its segment holds
+    for steps of its ``dt`` until the next record, the segment's end or ``data_end_s``
+    (the last recorded stamp, for a file whose recording was cut off).
     ``with_start`` also yields each fresh model's state before its first step.
     """
     configs = sorted(configs, key=lambda c: c['time_offset_s'])
@@ -134,10 +138,15 @@ def replay(configs: list, commands: list, overrides: Optional[dict] = None,
                             cfg['seed'], cfg['actuation_mode'])
         if with_start:
             yield t0, StepResult(0.0, sync.phase, tuple(sync.y), dict(sync.f))
-        for t_start, dt, knob, vel in commands:
-            if t0 - STAMP_MATCH_S <= t_start < t1 - STAMP_MATCH_S:
+        mine = [c for c in commands if t0 - STAMP_MATCH_S <= c[0] < t1 - STAMP_MATCH_S]
+        for i, (t_start, dt, knob, vel) in enumerate(mine):
+            t_stop = min(mine[i + 1][0] if i + 1 < len(mine) else math.inf, t1, data_end_s)
+            n = int(round((t_stop - t_start) / dt)) if dt > 0 and math.isfinite(t_stop) else 0
+            for _ in range(n if sync.status == 'running' else 0):
                 res = sync.step(dt, Command(knob, vel))
                 yield t0 + res.time_s, res
+                if res.status != 'running':
+                    break
 
 
 def session_states(path: Path) -> Dict[int, StepResult]:
@@ -148,8 +157,10 @@ def session_states(path: Path) -> Dict[int, StepResult]:
 
     :raises SessionFileError: if the file cannot be re-simulated
     """
-    configs, commands, _, _ = _collect(Path(path))
-    return {_key(t): res for t, res in replay(configs, commands, with_start=True)}
+    configs, commands, joints, _ = _collect(Path(path))
+    data_end = max((j[0] for j in joints), default=0) * 1e-9
+    return {_key(t): res for t, res in replay(configs, commands, with_start=True,
+                                                data_end_s=data_end)}
 
 
 def stamp_key(t_s: float) -> int:

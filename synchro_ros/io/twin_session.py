@@ -8,8 +8,11 @@ not published on the graph):
 - ``<node>/model_config`` (std_msgs/msg/String, JSON) at the start and at every reset:
   model parameters, initial speeds, mesh angle, seed, actuation mode and the twin's
   simulation time at that reset (``time_offset_s``);
-- ``<node>/applied_command`` (std_msgs/msg/Float64MultiArray) for every model step:
-  ``[t_start_s, dt_s, knob_force_n, sleeve_velocity_m_s]`` as the model received them.
+- ``<node>/applied_command`` (std_msgs/msg/Float64MultiArray)
+  ``[t_start_s, dt_s, knob_force_n, sleeve_velocity_m_s]``: from ``t_start_s`` on, the
+  model takes steps of ``dt_s`` with this command until the next record, the next
+  configuration or the end of the data; a record with ``dt_s = 0`` marks the end.
+  The twin writes a record only when the command or the step changes.
 
 Given the same parameters and the same steps the model is deterministic, so
 re-running them reproduces the recorded states to rounding.

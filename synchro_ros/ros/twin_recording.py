@@ -31,6 +31,7 @@ class TwinRecording:
         self._node = node
         self._sim_time_ns = sim_time_ns
         self._recorder: Optional[SessionRecorder] = None
+        self._run: Optional[tuple] = None   # (dt, knob, velocity), next step's start time
         self._error = ''
         node.create_service(Trigger, '~/start_recording', self._on_start)
         node.create_service(Trigger, '~/stop_recording', self._on_stop)
@@ -92,6 +93,7 @@ class TwinRecording:
             return
         node = self._node
         mesh = node.values['mesh_angle_rad']
+        self._run = None      # the next step starts a new command record
         self._write(self._config_topic, twin_session.encode_config(
             node.model_params, node.initial, None if math.isnan(mesh) else mesh,
             node.values['seed'], node.values['actuation.mode'], node.model_epoch_ns * 1e-9))
@@ -99,7 +101,10 @@ class TwinRecording:
     def note_step(self, t_start_s: float, dt_s: float, knob_force_n: float,
                   sleeve_velocity_m_s: float) -> None:
         """
-        Write one model step as the model received it (for re-simulation).
+        Note one model step as the model received it (for re-simulation).
+
+        A record is written only when the command or the step changes (or after a
+        reset): it holds until the next record (see ``twin_session``).
 
         :param t_start_s: simulated time at the start of the step [s].
         :param dt_s: the step [s].
@@ -108,8 +113,21 @@ class TwinRecording:
         """
         if not self.active:
             return
+        key = (dt_s, knob_force_n, sleeve_velocity_m_s)
+        run = self._run
+        if run is not None and run[0] == key and abs(run[1] - t_start_s) < 1e-9:
+            self._run = (key, t_start_s + dt_s)
+            return
+        self._run = (key, t_start_s + dt_s)
         self._write(self._command_topic, twin_session.encode_command(
             t_start_s, dt_s, knob_force_n, sleeve_velocity_m_s))
+
+    def _note_end(self) -> None:
+        """Close the last command record (dt 0) before the file is finished."""
+        if self.active and self._run is not None:
+            self._write(self._command_topic, twin_session.encode_command(
+                self._run[1], 0.0, 0.0, 0.0))
+        self._run = None
 
     def _add_own_channels(self) -> None:
         """Register model_config and applied_command, which are not on the graph."""
@@ -138,6 +156,7 @@ class TwinRecording:
         """
         if self._recorder is None:
             return 'not recording'
+        self._note_end()
         files = self._recorder.stop()
         if self._recorder.state == 'failed':
             return f'recording failed: {self._recorder.error}'
