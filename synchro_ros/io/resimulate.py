@@ -159,8 +159,8 @@ def session_states(path: Path) -> Dict[int, StepResult]:
     """
     configs, commands, joints, _ = _collect(Path(path))
     data_end = max((j[0] for j in joints), default=0) * 1e-9
-    return {_key(t): res for t, res in replay(configs, commands, with_start=True,
-                                                data_end_s=data_end)}
+    steps = replay(configs, commands, with_start=True, data_end_s=data_end)
+    return {_key(t): res for t, res in steps}
 
 
 def stamp_key(t_s: float) -> int:
