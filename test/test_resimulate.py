@@ -20,6 +20,12 @@ from synchro_ros.model import simulate, StepProfile
 STORE = get_typestore(Stores.ROS2_JAZZY)
 
 
+def _padded(data):
+    """Return rosbags' CDR as a Fast DDS publisher sends it (zero-padded to 4 bytes)."""
+    data = bytes(data)
+    return data + b'\x00' * (-len(data) % 4)
+
+
 def test_cdr_bytes_are_what_rosbags_serialises():
     JointState = STORE.types['sensor_msgs/msg/JointState']
     Header = STORE.types['std_msgs/msg/Header']
@@ -30,22 +36,24 @@ def test_cdr_bytes_are_what_rosbags_serialises():
                      np.array([]))
     ours = cdr.encode_joint_state(3_000_000_250, ['a', 'bb', 'ccc'], [1, 2, 3],
                                   [4.5, 5.5, 6.5], [], 'base')
-    assert ours == bytes(STORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+    assert ours == _padded(STORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
     assert cdr.decode_joint_state(ours)[0] == 3_000_000_250
     String = STORE.types['std_msgs/msg/String']
-    assert cdr.encode_string('engaged') == bytes(
-        STORE.serialize_cdr(String('engaged'), 'std_msgs/msg/String'))
+    for text in ('engaged', 'first_free_fly', 'second_bump_start'):
+        ours = cdr.encode_string(text)
+        assert ours == _padded(STORE.serialize_cdr(String(text), 'std_msgs/msg/String'))
+        assert STORE.deserialize_cdr(ours, 'std_msgs/msg/String').data == text
     Arr = STORE.types['std_msgs/msg/Float64MultiArray']
     Layout = STORE.types['std_msgs/msg/MultiArrayLayout']
     arr = Arr(Layout([], 0), np.array([0.5, 1e-3, 70.0, 0.0]))
-    assert cdr.encode_float64_array([0.5, 1e-3, 70.0, 0.0]) == bytes(
+    assert cdr.encode_float64_array([0.5, 1e-3, 70.0, 0.0]) == _padded(
         STORE.serialize_cdr(arr, 'std_msgs/msg/Float64MultiArray'))
     Status = STORE.types['diagnostic_msgs/msg/DiagnosticStatus']
     Kv = STORE.types['diagnostic_msgs/msg/KeyValue']
     st = Status(2, 'n/shift', 'clash', 'n', [Kv('k', 'v'), Kv('x', '')])
     assert cdr.encode_diagnostic_status(2, 'n/shift', 'clash', 'n', [('k', 'v'), ('x', '')]) \
-        == bytes(STORE.serialize_cdr(st, 'diagnostic_msgs/msg/DiagnosticStatus'))
-    assert cdr.encode_float64(2.5) == bytes(STORE.serialize_cdr(
+        == _padded(STORE.serialize_cdr(st, 'diagnostic_msgs/msg/DiagnosticStatus'))
+    assert cdr.encode_float64(2.5) == _padded(STORE.serialize_cdr(
         STORE.types['std_msgs/msg/Float64'](2.5), 'std_msgs/msg/Float64'))
 
 

@@ -1,9 +1,11 @@
 """
 Exact CDR (XCDR1, little endian) for the few standard messages the project writes.
 
-rclpy's ``serialize_message`` can pad its output; these encoders give the exact bytes
-a ROS 2 publisher sends (checked against rosbags' strict deserializer in the tests),
-so offline sessions and the twin's own channels need no rclpy.
+rclpy's ``serialize_message`` can pad its output wrongly; these encoders give the
+exact bytes a subscriber receives from a Fast DDS publisher: the CDR stream padded
+with zeros to a multiple of 4 bytes, as the RTPS payload is (checked against the bytes
+a raw subscription records, and against rosbags' serializer and strict reader).
+Offline sessions and the twin's own channels need no rclpy.
 """
 
 import struct
@@ -51,8 +53,8 @@ class Writer:
             self.buf.extend(struct.pack(f'<{len(values)}d', *values))
 
     def bytes(self) -> bytes:
-        """Return the message with its encapsulation header."""
-        return ENCAPSULATION + bytes(self.buf)
+        """Return the message with its encapsulation header, padded to 4 bytes."""
+        return ENCAPSULATION + bytes(self.buf) + b'\x00' * (-len(self.buf) % 4)
 
 
 class Reader:

@@ -239,6 +239,8 @@ class TwinNode(Node):
         stamp.sec, stamp.nanosec = divmod(self.sim_ns, 1_000_000_000)
         msg.position, msg.velocity, msg.effort = core.joint_arrays(result.state, result.forces)
         self.pub_joints.publish(msg)
+        if recording:
+            self.recording.note_joints(self.sim_ns, msg.position, msg.velocity, msg.effort)
 
     def _publish_clock(self) -> None:
         if self.pub_clock is not None:
@@ -246,6 +248,7 @@ class TwinNode(Node):
 
     def _publish_phase(self, phase: Phase) -> None:
         self.pub_phase.publish(String(data=phase.public_name))
+        self.recording.note_phase(phase.public_name)
 
     def _publish_report(self, report: dict) -> None:
         outcome = report.get('outcome', '')
@@ -253,10 +256,12 @@ class TwinNode(Node):
         summary = core.report_summary(report)
         self.last_report_summary = summary
         level = REPORT_LEVEL[core.REPORT_LEVELS.get(outcome, 'WARN')]
-        values = [KeyValue(key=k, value=v) for k, v in core.report_items(report)]
+        items = core.report_items(report)
+        name, fqn = f'{self.get_fully_qualified_name()}/shift', self.get_fully_qualified_name()
         self.pub_report.publish(DiagnosticStatus(
-            level=level, name=f'{self.get_fully_qualified_name()}/shift', message=summary,
-            hardware_id=self.get_fully_qualified_name(), values=values))
+            level=level, name=name, message=summary, hardware_id=fqn,
+            values=[KeyValue(key=k, value=v) for k, v in items]))
+        self.recording.note_report(level, name, summary, fqn, items)
         self.get_logger().info(f'shift {self.shifts}: {summary}')
 
     # -- services ---------------------------------------------------------------

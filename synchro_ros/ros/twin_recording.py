@@ -14,9 +14,15 @@ from typing import Any, Callable, Optional
 from diagnostic_msgs.msg import DiagnosticStatus
 from std_srvs.srv import Trigger
 from synchro_ros.errors import SynchroError
-from synchro_ros.io import twin_session
+from synchro_ros.io import cdr, twin_session
+from synchro_ros.io.qos_yaml import QosProfile, to_yaml
 from synchro_ros.io.session_writer import session_metadata, WriterConfig
 from synchro_ros.ros.record_node import SessionRecorder
+
+
+# Offered QoS of the twin's publishers, as Jazzy writes it into the channel metadata.
+_STREAM_QOS = to_yaml([QosProfile(depth=10)])
+_LATCHED_QOS = to_yaml([QosProfile(depth=1, durability='transient_local')])
 
 
 class TwinRecording:
@@ -32,6 +38,7 @@ class TwinRecording:
         self._sim_time_ns = sim_time_ns
         self._recorder: Optional[SessionRecorder] = None
         self._run: Optional[tuple] = None   # (dt, knob, velocity), next step's start time
+        self._own: dict = {}                # own topic kind -> absolute topic recorded
         self._error = ''
         node.create_service(Trigger, '~/start_recording', self._on_start)
         node.create_service(Trigger, '~/stop_recording', self._on_stop)
@@ -71,8 +78,14 @@ class TwinRecording:
         try:
             config = WriterConfig(directory=values['recording.directory'],
                                   compression=values['recording.compression'])
+            wanted = {self._node.resolve_topic_name(t) for t in values['recording.topics']}
+            # The twin's own publications go into the file straight from the tick, as the
+            # exact CDR a subscriber receives (io.cdr); the rest comes through raw
+            # subscriptions. This saves a DDS round trip and an executor wake-up per tick.
+            self._own = {name: topic for name, topic in self._own_topics().items()
+                         if topic in wanted}
             self._recorder = SessionRecorder(
-                self._node, config, topics=list(values['recording.topics']),
+                self._node, config, topics=sorted(wanted - set(self._own.values())),
                 metadata={'synchro_ros': self.metadata()}, time_source_ns=self._sim_time_ns)
             path = self._recorder.start()
             self._add_own_channels()
@@ -129,8 +142,43 @@ class TwinRecording:
                 self._run[1], 0.0, 0.0, 0.0))
         self._run = None
 
+    def _own_topics(self) -> dict:
+        resolve = self._node.resolve_topic_name
+        return {'joint_states': resolve('joint_states'), 'phase': resolve('phase'),
+                'shift_report': resolve('shift_report')}
+
+    def note_joints(self, stamp_ns: int, position: list, velocity: list,
+                    effort: list) -> None:
+        """Write the twin's joint_states message as it publishes it."""
+        topic = self._own.get('joint_states')
+        if topic and self.active:
+            self._write(topic, cdr.encode_joint_state(stamp_ns, twin_session.JOINT_NAMES,
+                                                      position, velocity, effort))
+
+    def note_phase(self, name: str) -> None:
+        """Write the twin's phase message as it publishes it."""
+        topic = self._own.get('phase')
+        if topic and self.active:
+            self._write(topic, cdr.encode_string(name))
+
+    def note_report(self, level: int, name: str, message: str, hardware_id: str,
+                    items: list) -> None:
+        """Write the twin's shift_report message as it publishes it."""
+        topic = self._own.get('shift_report')
+        if topic and self.active:
+            level = level[0] if isinstance(level, bytes) else int(level)   # rclpy: b'\x00'
+            self._write(topic, cdr.encode_diagnostic_status(level, name, message,
+                                                            hardware_id, items))
+
     def _add_own_channels(self) -> None:
-        """Register model_config and applied_command, which are not on the graph."""
+        """Register model_config, applied_command and the twin's own publications."""
+        own_qos = {'joint_states': ('sensor_msgs/msg/JointState', _STREAM_QOS),
+                   'phase': ('std_msgs/msg/String', _LATCHED_QOS),
+                   'shift_report': ('diagnostic_msgs/msg/DiagnosticStatus', _LATCHED_QOS)}
+        for name, topic in self._own.items():
+            self._recorder.add_own_channel(topic, *own_qos[name])
+        # What a latched subscription would have received first: the phase in force.
+        self.note_phase(self._node.sync.phase.public_name)
         fqn = self._node.get_fully_qualified_name()
         self._config_topic = twin_session.config_topic(fqn)
         self._command_topic = twin_session.command_topic(fqn)

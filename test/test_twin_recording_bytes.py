@@ -1,0 +1,56 @@
+"""The twin's own publications in its session are byte for byte what a subscriber gets."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from std_srvs.srv import Trigger
+from synchro_ros.io.session_reader import iter_messages, read_summary
+from test_twin_graph import Probe, start_twin, stop_twin
+
+
+def _by_topic(path):
+    out = {}
+    for msg in iter_messages(path):
+        out.setdefault(msg.topic, []).append(msg.data)
+    return out
+
+
+def test_embedded_recording_equals_an_external_raw_recorder(tmp_path):
+    own, external = tmp_path / 'own', tmp_path / 'external'
+    twin = start_twin('/tb', 'publish_rate_hz:=200', f'recording.directory:={own}')
+    probe = Probe('/tb')
+    recorder = None
+    try:
+        probe.wait_ready()
+        recorder = subprocess.Popen(
+            [sys.executable, '-m', 'synchro_ros.ros.record_node', '-o', str(external),
+             '/tb/joint_states', '/tb/phase', '/tb/shift_report'],
+            env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            start_new_session=True)
+        time.sleep(3.0)                      # the external recorder discovers the topics
+        assert probe.call(Trigger, 'start_recording', Trigger.Request()).success
+        probe.push(70.0, 15.0, until=lambda: probe.reports)
+        probe.spin_for(0.5)
+        assert probe.call(Trigger, 'stop_recording', Trigger.Request()).success
+        time.sleep(0.5)
+    finally:
+        if recorder is not None:
+            os.killpg(recorder.pid, signal.SIGINT)
+            recorder.wait(timeout=20)
+        probe.close()
+        stop_twin(twin)
+    ours = _by_topic(next(own.glob('*.mcap')))
+    theirs = _by_topic(next(external.glob('*.mcap')))
+    joints = set(ours['/tb/joint_states'])
+    common = joints & set(theirs['/tb/joint_states'])
+    # The external recorder ran the whole time: every message the twin wrote itself is
+    # among the bytes it received (the stamps make each message unique).
+    assert len(joints) > 100 and common == joints
+    assert ours['/tb/shift_report'] == theirs['/tb/shift_report'][-1:]
+    assert set(ours['/tb/phase']) <= set(theirs['/tb/phase'])
+    summary = read_summary(next(own.glob('*.mcap')))
+    assert {t.topic for t in summary.topics} >= {'/tb/joint_states', '/tb/phase',
+                                                 '/tb/shift_report'}
