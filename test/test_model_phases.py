@@ -249,3 +249,11 @@ def test_stiff_settings_cap_the_step_and_stay_stable(over):
     assert res.status == 'running' and res.report['completed']
     assert res.report['energy_balance_error'] < 0.01
     assert Derived(pr.params).steps_s()[0] < pr.params.numerics.max_step_s
+
+
+def test_driver_profile_can_be_reused_for_a_second_run():
+    pr = load_preset('passenger_car')
+    driver = DriverProfile(70.0)
+    first = simulate(pr.params, driver, pr.initial, 0.05, settle_s=0.2).report
+    second = simulate(pr.params, driver, pr.initial, 0.05, settle_s=0.2).report
+    assert first == second and first['completed']

@@ -50,7 +50,9 @@ class DriverProfile:
     _end_s: Optional[float] = field(default=None, repr=False)
 
     def __call__(self, t_s: float, phase: Phase) -> Command:
-        """Return the command at time ``t_s``."""
+        """Return the command at time ``t_s`` (a new run, t back at 0, starts afresh)."""
+        if self._end_s is not None and t_s < self._end_s:
+            self._end_s = None
         if self._end_s is None and phase in (Phase.ENGAGED, Phase.CLASH):
             self._end_s = t_s
         level = min(t_s / self.rise_s, 1.0) if self.rise_s > 0 else 1.0
