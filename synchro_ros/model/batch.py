@@ -24,7 +24,7 @@ from synchro_ros.model.batch_params import param_names, param_row
 from synchro_ros.model.derived import Derived
 from synchro_ros.model.params import SynchroParams
 from synchro_ros.model.phases import PHASE_NAMES
-from synchro_ros.model.report import REPORT_KEYS
+from synchro_ros.model.report import assemble, REPORT_KEYS, ShiftFigures
 from synchro_ros.model.simulate import make_profile, simulate
 from synchro_ros.model.state import (E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IMPACT, E_IN, IMP_KNOB,
                                      IMP_SL, InitialState, T_RING, W_G, W_O)
@@ -199,43 +199,11 @@ def _reports(eng: BatchEngine, r: np.ndarray, outcome: str,
 
 
 def _report(c: Dict[str, float], starts: Dict[str, float], outcome: str) -> dict:
-    t_sync = _duration(starts, 'synchronization', 'ring_unblocking')
-    sync_work, sync_force = None, None
-    if not math.isnan(c['tot0']) and t_sync:
-        sync_work, sync_force = c['tot0'], c['tot1'] / t_sync
-    report = {
-        'completed': outcome == 'engaged',
-        'clash': outcome == 'clash',
-        'outcome': outcome,
-        'mesh_situation': MESH_NAMES[c['mesh_sit']] if c['mesh_sit'] >= 0 else 'none',
-        'mesh_angle_rad': None if math.isnan(c['mesh_used']) else c['mesh_used'],
-        'shift_time_s': _duration(starts, 'first_free_fly', 'engaged'),
-        'sync_time_s': t_sync,
-        'delta_omega_at_sync_start_rad_s': None if math.isnan(c['dws']) else c['dws'],
-        'peak_sleeve_force_n': c['peak_s'],
-        'peak_knob_force_n': c['peak_k'],
-        'sync_force_n': sync_force,
-        'second_bump_peak_n': c['bump'],
-        'second_bump_ratio': c['bump'] / sync_force if sync_force else None,
-        'sleeve_impulse_ns': c['imp_sl'],
-        'knob_impulse_ns': c['imp_knob'],
-        'cone_friction_work_j': c['cone_work'],
-        'sync_friction_work_j': sync_work,
-        'specific_friction_work_j_mm2': c['cone_work'] / c['area'],
-        'peak_friction_power_w': c['ppow'],
-        'mean_friction_power_w': sync_work / t_sync if sync_work and t_sync else None,
-        'ring_temperature_rise_k': c['trise'],
-        'blocking_margin': c['margin'],
-        'blocking_condition_holds': c['margin'] >= 1.0,
-        'energy_balance_error': c['balance'],
-        'final_delta_omega_rad_s': c['dw'],
-    }
-    for name, t in starts.items():
-        report[f'phase_start_s.{name}'] = t
-    return report
-
-
-def _duration(starts: Dict[str, float], first: str, last: str) -> Optional[float]:
-    if first in starts and last in starts:
-        return starts[last] - starts[first]
-    return None
+    def opt(x: float) -> Optional[float]:
+        return None if math.isnan(x) else x
+    totals = None if math.isnan(c['tot0']) else (c['tot0'], c['tot1'])
+    return assemble(ShiftFigures(
+        outcome, starts, MESH_NAMES[c['mesh_sit']] if c['mesh_sit'] >= 0 else 'none',
+        opt(c['mesh_used']), opt(c['dws']), c['peak_s'], c['peak_k'], c['bump'], totals,
+        c['imp_sl'], c['imp_knob'], c['cone_work'], c['area'], c['ppow'], c['trise'],
+        c['margin'], c['balance'], c['dw']))

@@ -1,5 +1,6 @@
 """Shift-quality figures (physics.md section 6), gathered while a shift runs."""
 
+from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Tuple
 
 from synchro_ros.model.phases import Phase, SHIFTING
@@ -79,45 +80,80 @@ class ShiftTracker:
         self.active = False
         y, y0, d = sync.y, self.y0, sync.d
         starts = self.phase_start
-        t_sync = _duration(starts, 'synchronization', 'ring_unblocking')
-        cone_work = y[E_CONE] - y0[E_CONE]
         work_in = y[E_IN] - y0[E_IN]
         losses = sum(y[i] - y0[i] for i in _LOSSES)
         residual = work_in - (sync.energy_j() - self.energy0) - losses
         scale = abs(work_in) + losses
-        sync_work, sync_force = None, None
-        if self.sync_totals is not None and t_sync:
-            sync_work, sync_force = self.sync_totals[0], self.sync_totals[1] / t_sync
-        report = {
-            'completed': outcome == 'engaged',
-            'clash': outcome == 'clash',
-            'outcome': outcome,
-            'mesh_situation': sync.mesh_situation or 'none',
-            'mesh_angle_rad': sync.mesh_angle_used_rad,
-            'shift_time_s': _duration(starts, 'first_free_fly', 'engaged'),
-            'sync_time_s': t_sync,
-            'delta_omega_at_sync_start_rad_s': sync.delta_omega_sync_start,
-            'peak_sleeve_force_n': self.peak_sleeve,
-            'peak_knob_force_n': self.peak_knob,
-            'sync_force_n': sync_force,
-            'second_bump_peak_n': self.bump,
-            'second_bump_ratio': self.bump / sync_force if sync_force else None,
-            'sleeve_impulse_ns': y[IMP_SL] - y0[IMP_SL],
-            'knob_impulse_ns': y[IMP_KNOB] - y0[IMP_KNOB],
-            'cone_friction_work_j': cone_work,
-            'sync_friction_work_j': sync_work,
-            'specific_friction_work_j_mm2': cone_work / d.cone_area_mm2,
-            'peak_friction_power_w': self.peak_power,
-            'mean_friction_power_w': sync_work / t_sync if sync_work and t_sync else None,
-            'ring_temperature_rise_k': self.temp_max - y0[T_RING],
-            'blocking_margin': d.blocking_margin,
-            'blocking_condition_holds': d.blocking_margin >= 1.0,
-            'energy_balance_error': abs(residual) / scale if scale > 0 else 0.0,
-            'final_delta_omega_rad_s': y[W_G] - y[W_O],
-        }
-        for name, t in starts.items():
-            report[f'phase_start_s.{name}'] = t
-        return report
+        return assemble(ShiftFigures(
+            outcome, dict(starts), sync.mesh_situation or 'none', sync.mesh_angle_used_rad,
+            sync.delta_omega_sync_start, self.peak_sleeve, self.peak_knob, self.bump,
+            self.sync_totals, y[IMP_SL] - y0[IMP_SL], y[IMP_KNOB] - y0[IMP_KNOB],
+            y[E_CONE] - y0[E_CONE], d.cone_area_mm2, self.peak_power,
+            self.temp_max - y0[T_RING], d.blocking_margin,
+            abs(residual) / scale if scale > 0 else 0.0, y[W_G] - y[W_O]))
+
+
+@dataclass(frozen=True)
+class ShiftFigures:
+    """What a shift report is computed from (shared by the single-run and batch models)."""
+
+    outcome: str
+    phase_start_s: Dict[str, float]
+    mesh_situation: str
+    mesh_angle_rad: Optional[float]
+    delta_omega_at_sync_start_rad_s: Optional[float]
+    peak_sleeve_force_n: float
+    peak_knob_force_n: float
+    second_bump_peak_n: float
+    sync_totals: Optional[Tuple[float, float]]   # cone work [J], sleeve impulse [N*s]
+    sleeve_impulse_ns: float
+    knob_impulse_ns: float
+    cone_friction_work_j: float
+    cone_area_mm2: float
+    peak_friction_power_w: float
+    ring_temperature_rise_k: float
+    blocking_margin: float
+    energy_balance_error: float
+    final_delta_omega_rad_s: float
+
+
+def assemble(f: ShiftFigures) -> Dict[str, Any]:
+    """Return the shift report (keys of interfaces.md, then ``phase_start_s.*``)."""
+    starts = f.phase_start_s
+    t_sync = _duration(starts, 'synchronization', 'ring_unblocking')
+    sync_work, sync_force = None, None
+    if f.sync_totals is not None and t_sync:
+        sync_work, sync_force = f.sync_totals[0], f.sync_totals[1] / t_sync
+    report = {
+        'completed': f.outcome == 'engaged',
+        'clash': f.outcome == 'clash',
+        'outcome': f.outcome,
+        'mesh_situation': f.mesh_situation,
+        'mesh_angle_rad': f.mesh_angle_rad,
+        'shift_time_s': _duration(starts, 'first_free_fly', 'engaged'),
+        'sync_time_s': t_sync,
+        'delta_omega_at_sync_start_rad_s': f.delta_omega_at_sync_start_rad_s,
+        'peak_sleeve_force_n': f.peak_sleeve_force_n,
+        'peak_knob_force_n': f.peak_knob_force_n,
+        'sync_force_n': sync_force,
+        'second_bump_peak_n': f.second_bump_peak_n,
+        'second_bump_ratio': f.second_bump_peak_n / sync_force if sync_force else None,
+        'sleeve_impulse_ns': f.sleeve_impulse_ns,
+        'knob_impulse_ns': f.knob_impulse_ns,
+        'cone_friction_work_j': f.cone_friction_work_j,
+        'sync_friction_work_j': sync_work,
+        'specific_friction_work_j_mm2': f.cone_friction_work_j / f.cone_area_mm2,
+        'peak_friction_power_w': f.peak_friction_power_w,
+        'mean_friction_power_w': sync_work / t_sync if sync_work and t_sync else None,
+        'ring_temperature_rise_k': f.ring_temperature_rise_k,
+        'blocking_margin': f.blocking_margin,
+        'blocking_condition_holds': f.blocking_margin >= 1.0,
+        'energy_balance_error': f.energy_balance_error,
+        'final_delta_omega_rad_s': f.final_delta_omega_rad_s,
+    }
+    for name, t in starts.items():
+        report[f'phase_start_s.{name}'] = t
+    return report
 
 
 def _duration(starts: Dict[str, float], first: str, last: str) -> Optional[float]:
