@@ -2,36 +2,15 @@
 
 import json
 import os
-import signal
 import subprocess
 import sys
 
 import pytest
+from test_twin_graph import start_twin, stop_twin
 
 
 def _env() -> dict:
     return dict(os.environ, PYTHONUNBUFFERED='1')
-
-
-def start_twin(namespace: str, *params: str) -> subprocess.Popen:
-    """Start synchro_twin in its own process group."""
-    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
-           '-r', f'__ns:={namespace}']
-    for p in params:
-        cmd += ['-p', p]
-    return subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-
-
-def stop_twin(proc: subprocess.Popen) -> None:
-    """SIGINT, then SIGKILL after 10 s."""
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
 
 
 def shift(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:

@@ -20,6 +20,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
+from test_twin_graph import stop_twin
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -89,14 +90,7 @@ def twins():
         yield proc, probe
     finally:
         probe.close()
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-        print(proc.stdout.read())
+        print(stop_twin(proc))
 
 
 def test_each_twin_publishes_and_shifts_in_its_own_namespace(twins) -> None:
