@@ -25,6 +25,7 @@ import numpy as np
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.model import (InitialState, make_profile, param_specs, REPORT_KEYS,
                                simulate, SynchroParams, VelocityProfile)
+from synchro_ros.studies.common import csv_cell
 
 RUN_OPTIONS = ('force', 'input_speed', 'output_speed', 'mesh_angle', 'delta_omega')
 STAT_NAMES = ('mean', 'std', 'min', 'max', 'p5', 'p95')
@@ -416,16 +417,6 @@ def column_names(recs: Sequence[Mapping[str, Any]]) -> List[str]:
     return head + report + phases
 
 
-def _cell(value: Any) -> str:
-    if value is None:
-        return ''
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return f'{value:.9g}'
-    return str(value)
-
-
 def write_csv(path: str, recs: Sequence[Mapping[str, Any]]) -> None:
     """
     Write one row per run (empty cells for keys a run does not have).
@@ -438,7 +429,7 @@ def write_csv(path: str, recs: Sequence[Mapping[str, Any]]) -> None:
             writer = csv.writer(out)
             writer.writerow(columns)
             for rec in recs:
-                writer.writerow([_cell(rec.get(k)) for k in columns])
+                writer.writerow([csv_cell(rec.get(k)) for k in columns])
     except OSError as err:
         raise ConfigError(f'cannot write --csv {path!r}: {err.strerror}') from None
 

@@ -85,7 +85,8 @@ def spread(base: float, factors: Sequence[float]) -> List[float]:
     return [base * f for f in factors]
 
 
-def _cell(value: Any) -> str:
+def csv_cell(value: Any) -> str:
+    """Return a CSV cell: '' for None, true/false, floats to 9 significant digits."""
     if value is None:
         return ''
     if isinstance(value, bool):
@@ -106,7 +107,7 @@ def write_csv(result: StudyResult, path: str) -> None:
             writer = csv.writer(out)
             writer.writerow(result.columns)
             for row in result.rows:
-                writer.writerow([_cell(row.get(c)) for c in result.columns])
+                writer.writerow([csv_cell(row.get(c)) for c in result.columns])
     except OSError as err:
         raise ConfigError(f'cannot write {path!r}: {err.strerror}') from None
 
