@@ -23,3 +23,4 @@ synchro_twin:
       directory: .
       topics: [joint_states, phase, shift_report, shift_force, sleeve_velocity, /diagnostics]
       compression: zstd
+      max_loss_s: 1.0             # a crash loses at most this much of the session [s]

@@ -1,11 +1,14 @@
-"""Recording never endangers the twin: unwritable directory, disk full mid-session."""
+"""Recording never endangers the twin: unwritable directory, disk full, a killed twin."""
 
 import errno
+import os
+import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from synchro_ros.io.session_reader import read_summary, recover
 from test_twin_graph import Probe, start_twin, stop_twin
 
 
@@ -73,3 +76,26 @@ def test_disk_full_mid_session_stops_recording_not_the_twin(ctx, tmp_path):
     finally:
         executor.shutdown()
         node.destroy_node()
+
+
+def test_killed_twin_leaves_a_session_recovered_to_within_max_loss(tmp_path):
+    proc = start_twin('/tk1', 'publish_rate_hz:=200', 'recording.enabled:=true',
+                      f'recording.directory:={tmp_path}', 'recording.max_loss_s:=0.4')
+    probe = Probe('/tk1')
+    try:
+        probe.wait_ready()
+        probe.push(70.0, 3.0)
+        kill_ns = time.time_ns()
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        probe.close()
+        stop_twin(proc)
+    src = next(tmp_path.glob('*.mcap'))
+    out = tmp_path / 'recovered' / 'session.mcap'
+    out.parent.mkdir()
+    report = recover(src, out)
+    summary = read_summary(out)
+    assert report.message_count > 200 and summary.message_count == report.message_count
+    # log_time is the ROS time of reception (system clock without /clock).
+    assert (kill_ns - report.last_log_time_ns) * 1e-9 <= 0.4 + 0.1

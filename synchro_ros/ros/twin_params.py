@@ -91,6 +91,8 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               'topics recorded (relative names resolve in the namespace)'),
     NodeParam('recording.compression', 'zstd', '-', None, None,
               'chunk compression of session files', ('zstd', 'lz4', 'none')),
+    NodeParam('recording.max_loss_s', 1.0, 's', 0.01, 3600.0,
+              'most recorded data a crash may lose (chunks are flushed at half of it)'),
 )
 
 NODE_PARAM_BY_NAME: Dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
