@@ -6,6 +6,7 @@ import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from mcap.reader import make_reader
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from synchro_ros.io.session_reader import read_summary, recover
@@ -99,3 +100,22 @@ def test_killed_twin_leaves_a_session_recovered_to_within_max_loss(tmp_path):
     assert report.message_count > 200 and summary.message_count == report.message_count
     # log_time is the ROS time of reception (system clock without /clock).
     assert (kill_ns - report.last_log_time_ns) * 1e-9 <= 0.4 + 0.1
+
+
+def test_sigterm_and_sigint_finish_the_twin_session_file(tmp_path):
+    for sig, ns in ((signal.SIGTERM, '/tt1'), (signal.SIGINT, '/tt2')):
+        directory = tmp_path / ns.strip('/')
+        proc = start_twin(ns, 'publish_rate_hz:=200', 'recording.enabled:=true',
+                          f'recording.directory:={directory}')
+        probe = Probe(ns)
+        try:
+            probe.wait_ready()
+            probe.spin_for(1.0)
+            os.killpg(proc.pid, sig)
+            assert proc.wait(timeout=20) == 0
+        finally:
+            probe.close()
+            stop_twin(proc)
+        with open(next(directory.glob('*.mcap')), 'rb') as f:
+            summary = make_reader(f).get_summary()       # needs the footer and summary
+        assert summary is not None and summary.statistics.message_count > 100
