@@ -20,7 +20,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
-from test_twin_graph import stop_twin
+from test_twin_graph import spin_until, stop_twin
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -53,12 +53,7 @@ class MultiProbe:
             self.force[ns] = self.node.create_publisher(Float64, f'{ns}/shift_force', 10)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return predicate()
+        return spin_until(self.executor, predicate, timeout)
 
     def ready(self, ns: str) -> bool:
         return bool(len(self.joints[ns]) >= 3 and self.phases[ns] and
