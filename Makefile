@@ -21,6 +21,7 @@ TEST_ENV := AMENT_PREFIX_PATH=$(abspath $(VENV)) \
 	ROS_DOMAIN_ID=$(ROS_DOMAIN_ID)
 
 DEPS_STAMP := $(VENV)/.synchro_deps.stamp
+WARM_UP := from synchro_ros.model.jit import warm_up; warm_up()
 INSTALL_STAMP := $(VENV)/.synchro_install.stamp
 PACKAGE_SOURCES := $(shell find synchro_ros config foxglove resource -type f \
 	\( -name '*.py' -o -name '*.yaml' -o -name '*.json' -o -path 'resource/*' \) \
@@ -61,6 +62,10 @@ $(INSTALL_STAMP): $(DEPS_STAMP) setup.py setup.cfg package.xml $(PACKAGE_SOURCES
 	@# setuptools leaves these in the tree; a stale build/lib would leak deleted modules
 	@# into the next wheel. (A colcon build/ keeps its build/<package>/ directories.)
 	rm -rf build/lib build/bdist.* *.egg-info; rmdir build 2>/dev/null || true
+	@# Compile the model kernel into numba's on-disk cache, for the source tree (tests,
+	@# demo) and the installed copy (console scripts), about 30 s each the first time.
+	$(BIN)/python -c "$(WARM_UP)" & pid=$$!; (cd / && $(abspath $(BIN))/python -c \
+	  "$(WARM_UP)") && wait $$pid
 	touch $@
 
 demo: $(INSTALL_STAMP)

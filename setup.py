@@ -65,7 +65,7 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=_data_files(),
     python_requires='>=3.10',
-    install_requires=['numpy', 'scipy', 'mcap', 'pyyaml'],
+    install_requires=['numpy', 'numba', 'scipy', 'mcap', 'pyyaml'],
     extras_require={'plot': ['matplotlib']},
     zip_safe=True,
     maintainer='synchro_ros maintainers',

@@ -91,9 +91,16 @@ def test_presets_meet_their_documented_design_figures(preset):
 
 
 def test_model_package_is_pure():
-    code = ('import sys, synchro_ros.model, synchro_ros.model.simulate; '
-            "bad = [m for m in ('rclpy', 'mcap', 'yaml') if m in sys.modules]; "
-            'print(bad); sys.exit(1 if bad else 0)')
+    # rclpy, mcap and yaml made unimportable: the model still imports and runs a shift
+    # (numba reads its optional yaml config only if yaml is there).
+    code = ('import sys\n'
+            'class Block:\n'
+            '    def find_spec(self, name, *args):\n'
+            "        if name.split('.')[0] in ('rclpy', 'mcap', 'yaml'):\n"
+            '            raise ImportError(name)\n'
+            'sys.meta_path.insert(0, Block())\n'
+            'from synchro_ros.model import simulate\n'
+            "sys.exit(0 if simulate().report['completed'] else 1)\n")
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 0, out.stdout + out.stderr

@@ -255,7 +255,9 @@ def test_recording_services_write_a_session_that_re_simulates(twin: Probe, sessi
     assert twin.call(Trigger, 'reset', Trigger.Request()).success
     twin.reports.clear()
     twin.push(70.0, 10.0, until=lambda: twin.reports)
-    assert twin.spin_until(lambda: twin.diag()['recording'] == 'recording', 3.0)
+    assert twin.spin_until(lambda: twin.diagnostics and
+                           twin.diag()['recording'] == 'recording', 3.0)
+    twin.spin_for(0.5)           # at least 125 more steps at 250 Hz after the shift
     stop = twin.call(Trigger, 'stop_recording', Trigger.Request())
     assert stop.success and stop.message == path
     with AnyReader([pathlib.Path(path)]) as reader:

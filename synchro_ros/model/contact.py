@@ -14,35 +14,39 @@ and Coulomb friction along the surface, so the energy ledger closes exactly.
 """
 
 import math
-from typing import Tuple
 
-NO_CONTACT = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+from synchro_ros.model.jit import kernel
+
 FRICTION_SPEED_M_S = 0.05  # regularisation of the Coulomb sign (keeps h = 1e-4 stable)
 
 
-def penetration(d: object, z: float, s: float) -> Tuple[float, float, float]:
+@kernel
+def penetration(half_pitch, land, backlash, dog_pass, sin_dog, cos_dog, tan_dog, z, s):
     """
     Return the normal penetration [m] and its unit gradient in (z, abs(s)).
 
-    :param d: the ``Derived`` of the model
+    The geometry arguments are the ``Derived`` values of the same names: half pitch
+    arc, tip land half width, backlash arc per side, chamfer depth [m], and the sine,
+    cosine and tangent of the chamfer angle.
     """
     if z <= 0.0:
         return z, 1.0, 0.0
     a = abs(s)
-    edge = d.half_pitch_arc_m - 2.0 * d.land_half_width_m
-    best = ((a + z * d.tan_dog - edge) * d.cos_dog, d.sin_dog, d.cos_dog)   # chamfers
-    if z < d.dog_pass_m:
+    edge = half_pitch - 2.0 * land
+    best = ((a + z * tan_dog - edge) * cos_dog, sin_dog, cos_dog)   # chamfers
+    if z < dog_pass:
         if a > edge and z < best[0]:
-            best = (z, 1.0, 0.0)                                               # tip lands
-    elif a - d.backlash_arc_m < best[0]:
-        best = (a - d.backlash_arc_m, 0.0, 1.0)                                # flanks
+            best = (z, 1.0, 0.0)                                    # tip lands
+    elif a - backlash < best[0]:
+        best = (a - backlash, 0.0, 1.0)                             # flanks
     return best
 
 
-def dog_force(d: object, k: float, c: float, mu: float, z: float, s: float, v: float,
-              sdot: float) -> Tuple[float, float, float, float, float, float]:
+@kernel
+def dog_force(half_pitch, land, backlash, dog_pass, sin_dog, cos_dog, tan_dog, k, c, mu, z,
+              s, v, sdot):
     """
-    Evaluate the contact.
+    Evaluate the contact (geometry arguments as for ``penetration``).
 
     :param k: contact stiffness [N/m]
     :param c: contact damping [N*s/m]
@@ -52,9 +56,10 @@ def dog_force(d: object, k: float, c: float, mu: float, z: float, s: float, v: f
     :return: (axial force on the sleeve [N], force on the sleeve along +s [N], normal
         force [N], friction force [N], dissipated power [W], elastic energy [J])
     """
-    pen, gz, ga = penetration(d, z, s)
+    pen, gz, ga = penetration(half_pitch, land, backlash, dog_pass, sin_dog, cos_dog, tan_dog,
+                              z, s)
     if pen <= 0.0:
-        return NO_CONTACT
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     sign = 1.0 if s >= 0.0 else -1.0
     pen_rate = gz * v + ga * sign * sdot
     energy = 0.5 * k * pen * pen

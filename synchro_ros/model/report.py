@@ -3,6 +3,8 @@
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Tuple
 
+from synchro_ros.model.layout import (M_BUMP, M_PEAK_KNOB, M_PEAK_POWER, M_PEAK_SLEEVE,
+                                      M_TEMP_MAX, M_TRACKING)
 from synchro_ros.model.phases import Phase, SHIFTING
 from synchro_ros.model.state import (E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IMPACT, E_IN, IMP_KNOB,
                                      IMP_SL, T_RING, W_G, W_O)
@@ -32,11 +34,13 @@ class ShiftTracker:
         """Begin a shift at the model's current time and state."""
         self.active = True
         self.t0 = sync.t
-        self.y0 = list(sync.y)
+        self.y0 = sync.y.tolist()
         self.energy0 = sync.energy_j()
         self.phase_start: Dict[str, float] = {Phase.FIRST_FREE_FLY.public_name: sync.t}
-        self.peak_sleeve = self.peak_knob = self.bump = self.peak_power = 0.0
-        self.temp_max = sync.y[T_RING]
+        # The stepper updates the peaks after every substep while tracking.
+        sync.M[[M_PEAK_SLEEVE, M_PEAK_KNOB, M_BUMP, M_PEAK_POWER]] = 0.0
+        sync.M[M_TEMP_MAX] = sync.y[T_RING]
+        sync.M[M_TRACKING] = 1.0
         self.sync_marks = None    # (cone work, sleeve impulse) at the start of synchronization
         self.sync_totals = None   # their increments over the synchronization
         self.notes = []
@@ -51,34 +55,22 @@ class ShiftTracker:
         elif sync.phase in (Phase.ENGAGED, Phase.CLASH):
             self.phase_start.setdefault(name, sync.t)
         if sync.phase == Phase.SYNCHRONIZATION and self.sync_marks is None:
-            self.sync_marks = (sync.y[E_CONE], sync.y[IMP_SL])
+            self.sync_marks = (float(sync.y[E_CONE]), float(sync.y[IMP_SL]))
         elif sync.phase in (Phase.RING_UNBLOCKING, Phase.CLASH) and self.sync_marks and \
                 self.sync_totals is None:
-            self.sync_totals = (sync.y[E_CONE] - self.sync_marks[0],
-                                sync.y[IMP_SL] - self.sync_marks[1])
+            self.sync_totals = (float(sync.y[E_CONE]) - self.sync_marks[0],
+                                float(sync.y[IMP_SL]) - self.sync_marks[1])
 
     def note(self, t: float, reason: str) -> None:
         """Keep a mode change (lock-up, detent release, ...) for the log."""
         if self.active:
             self.notes.append((t, reason))
 
-    def update(self, sync: Any, h: float) -> None:
-        """Update peaks from the forces at the end of a substep."""
-        if not self.active:
-            return
-        f = sync.f
-        if sync.phase == Phase.SYNCHRONIZATION:
-            self.peak_sleeve = max(self.peak_sleeve, f['sleeve_force_n'])
-            self.peak_knob = max(self.peak_knob, f['knob_force_n'])
-        elif sync.phase in (Phase.SECOND_BUMP_START, Phase.GEAR_TURNING, Phase.LAST_FREE_FLY):
-            self.bump = max(self.bump, f['gear_tooth_axial_n'])
-        self.peak_power = max(self.peak_power, f['friction_power_w'])
-        self.temp_max = max(self.temp_max, sync.y[T_RING])
-
     def finish(self, sync: Any, outcome: str) -> Dict[str, Any]:
         """Close the shift and return its report (keys of interfaces.md)."""
         self.active = False
-        y, y0, d = sync.y, self.y0, sync.d
+        sync.M[M_TRACKING] = 0.0
+        y, y0, d, m = sync.y.tolist(), self.y0, sync.d, sync.M.tolist()
         starts = self.phase_start
         work_in = y[E_IN] - y0[E_IN]
         losses = sum(y[i] - y0[i] for i in _LOSSES)
@@ -86,10 +78,10 @@ class ShiftTracker:
         scale = abs(work_in) + losses
         return assemble(ShiftFigures(
             outcome, dict(starts), sync.mesh_situation or 'none', sync.mesh_angle_used_rad,
-            sync.delta_omega_sync_start, self.peak_sleeve, self.peak_knob, self.bump,
+            sync.delta_omega_sync_start, m[M_PEAK_SLEEVE], m[M_PEAK_KNOB], m[M_BUMP],
             self.sync_totals, y[IMP_SL] - y0[IMP_SL], y[IMP_KNOB] - y0[IMP_KNOB],
-            y[E_CONE] - y0[E_CONE], d.cone_area_mm2, self.peak_power,
-            self.temp_max - y0[T_RING], d.blocking_margin,
+            y[E_CONE] - y0[E_CONE], d.cone_area_mm2, m[M_PEAK_POWER],
+            m[M_TEMP_MAX] - y0[T_RING], d.blocking_margin,
             abs(residual) / scale if scale > 0 else 0.0, y[W_G] - y[W_O]))
 
 

@@ -3,31 +3,53 @@ The synchronizer model: a hybrid automaton stepped in exact increments of time.
 
 ``Synchronizer.step(dt_s, command)`` advances exactly ``dt_s`` of simulated time with
 RK4 substeps no longer than the phase allows, locates every transition inside the
-substep (bisection on the guard), switches equations there and continues.  Same
+substep (regula falsi on the guard), switches equations there and continues.  Same
 parameters, commands and mesh angle give the same result.
+
+The continuous part (right-hand sides, guards, substeps, event location) is the
+compiled kernel of ``dynamics``, ``guards`` and ``stepper``, working on the arrays of
+``layout``; this class holds them, runs the event handlers of ``transitions`` and
+keeps the shift report.
 """
 
 import math
 import random
-from typing import List, Optional
+from typing import Dict, List, Optional
+
+import numpy as np
 
 from synchro_ros.errors import ConfigError, ModelFault
-from synchro_ros.model import contact
+from synchro_ros.model import contact, layout as L, stepper
 from synchro_ros.model.derived import Derived
-from synchro_ros.model.dynamics import Dynamics
+from synchro_ros.model.dynamics import mesh_arc, rhs
 from synchro_ros.model.params import SynchroParams
 from synchro_ros.model.phases import Phase
 from synchro_ros.model.report import ShiftTracker
-from synchro_ros.model.state import (Command, E_IN, InitialState, N_STATE, PhaseEvent,
+from synchro_ros.model.state import (Command, FORCE_NAMES, InitialState, N_STATE, PhaseEvent,
                                      PHI_SR, StepResult, T_RING, TH_D, TH_G, TH_O, V_FK, V_SL,
                                      W_D, W_G, W_O, W_SR, X_FK, X_SL, Y_SD)
-from synchro_ros.model.transitions import classify_mesh, EVENTS, Transitions, wrap_angle
+from synchro_ros.model.transitions import classify_mesh, EVENTS, GUARD_TABLE, Transitions
 
 MAX_CASCADE = 16
 _CONTACT_PHASES = (Phase.SECOND_BUMP_START, Phase.GEAR_TURNING, Phase.LAST_FREE_FLY)
 
 
-class Synchronizer(Dynamics, Transitions):
+def _mode(slot: int, kind: type = bool) -> property:
+    """Expose slot ``slot`` of the mode array ``M`` as an attribute of type ``kind``."""
+    def get(self):
+        return kind(self.M[slot])
+
+    def put(self, value) -> None:
+        self.M[slot] = float(value)
+    return property(get, put)
+
+
+def _work(slot: int) -> property:
+    """Expose slot ``slot`` of the work array ``W`` (read only)."""
+    return property(lambda self: float(self.W[slot]))
+
+
+class Synchronizer(Transitions):
     """
     Six-body synchronizer model with all phases, stepped by the caller.
 
@@ -51,6 +73,7 @@ class Synchronizer(Dynamics, Transitions):
         self.velocity_mode = actuation_mode == 'velocity'
         self.h_smooth, self.h_contact = self.d.steps_s(self.velocity_mode)
         self.j_hub_ring = self.p.output.inertia_kgm2 + self.p.ring.inertia_kgm2
+        self.P, self.MU = L.pack_params(self.p, self.d), L.mu_table(self.d)
         self.reset(initial if initial is not None else InitialState(), mesh_angle_rad, seed)
 
     # ---------------------------------------------------------------- public API
@@ -71,7 +94,11 @@ class Synchronizer(Dynamics, Transitions):
             self.mesh_angle_rad = None
         self.rng = random.Random(self.seed)
         ini = self.initial
-        y = [0.0] * N_STATE
+        self.M = np.zeros(L.N_MODES)
+        self.W = np.zeros(L.N_WORK)
+        self.M[L.M_VELOCITY_MODE] = self.velocity_mode
+        self._dy = np.zeros(N_STATE)
+        y = np.zeros(N_STATE)
         y[W_G], y[W_O], y[W_D] = ini.input_speed_rad_s, ini.output_speed_rad_s, \
             ini.output_speed_rad_s
         y[W_SR] = ini.output_speed_rad_s
@@ -94,14 +121,44 @@ class Synchronizer(Dynamics, Transitions):
         self.block_position_m = self.p.sleeve.ring_chamfer_position_m
         self.ring_deflection_m = 0.0
         self.knob_force_n = self.sleeve_velocity_cmd = 0.0
-        self.chamfer_force = self.index_torque = 0.0
         self.tracker = ShiftTracker()
         self.status, self.message = 'running', ''
         self._events: List[PhaseEvent] = []
         self._report = None
         self.substeps = 0
-        self._settled = False
         self._eval(self.y)
+
+    # Modes of the hybrid automaton and values of the last evaluation, kept in the
+    # kernel's arrays (see ``layout``).
+    phase = _mode(L.M_PHASE, Phase)
+    returning = _mode(L.M_RETURNING)
+    cone_stuck = _mode(L.M_STUCK)
+    detent_released = _mode(L.M_RELEASED)
+    ring_slip_sign = _mode(L.M_RING_SLIP_SIGN, float)
+    slip_sign = _mode(L.M_SLIP_SIGN, float)
+    index_sign = _mode(L.M_INDEX_SIGN, float)
+    mesh_offset_rad = _mode(L.M_MESH_OFFSET, float)
+    knob_force_n = _mode(L.M_KNOB, float)
+    sleeve_velocity_cmd = _mode(L.M_VCMD, float)
+    block_position_m = _mode(L.M_BLOCK_POS, float)
+    ring_deflection_m = _mode(L.M_RING_DEFL, float)
+    fs = _work(L.W_FS)
+    t_cone_required = _work(L.W_CONE_REQUIRED)
+    cone_static_capacity = _work(L.W_CONE_STATIC)
+
+    @property
+    def ring_mode(self) -> str:
+        """Return how the ring moves: ``hub`` (locked to it), ``free`` or ``gear``."""
+        return L.RING_MODES[int(self.M[L.M_RING_MODE])]
+
+    @ring_mode.setter
+    def ring_mode(self, mode: str) -> None:
+        self.M[L.M_RING_MODE] = L.RING_MODES.index(mode)
+
+    @property
+    def f(self) -> Dict[str, float]:
+        """Return the forces of physics.md section 3 at the last evaluated state."""
+        return dict(zip(FORCE_NAMES, self.W[:L.N_FORCES].tolist()))
 
     def step(self, dt_s: float, command: Command = Command()) -> StepResult:
         """
@@ -122,18 +179,16 @@ class Synchronizer(Dynamics, Transitions):
         self.knob_force_n = float(command.knob_force_n)
         self.sleeve_velocity_cmd = float(command.sleeve_velocity_m_s)
         self._events, self._report = [], None
-        self._settled = False      # a new command: guards must be checked again
         t_end = self.t + dt_s
         start = self.substeps
         try:
-            while t_end - self.t > 1e-12 and self.status == 'running':
-                self._substep(t_end)
+            self._advance(t_end)
         except (ValueError, OverflowError, ZeroDivisionError) as err:
             self._fail(f'numerical error at t = {self.t:.6f} s: {err}')
         if self.status == 'running':
             self.t = t_end
         self._eval(self.y)
-        return StepResult(self.t, self.phase, tuple(self.y), dict(self.f), self._events,
+        return StepResult(self.t, self.phase, tuple(self.y.tolist()), self.f, self._events,
                           self._report, self.status, self.message, self.substeps - start)
 
     @property
@@ -141,9 +196,9 @@ class Synchronizer(Dynamics, Transitions):
         """Return the simulated time since reset [s]."""
         return self.t
 
-    def energy_j(self, y: Optional[List[float]] = None) -> float:
+    def energy_j(self, y: Optional[np.ndarray] = None) -> float:
         """Return the kinetic plus potential energy of state ``y`` (default: current) [J]."""
-        y = self.y if y is None else y
+        y = self.y.tolist() if y is None else y
         p, d = self.p, self.d
         ke = 0.5 * (p.input.inertia_kgm2 * y[W_G] ** 2 + p.output.inertia_kgm2 * y[W_O] ** 2
                     + p.driveline.inertia_kgm2 * y[W_D] ** 2 + p.ring.inertia_kgm2 * y[W_SR] ** 2)
@@ -163,121 +218,44 @@ class Synchronizer(Dynamics, Transitions):
             pe += self.contact_energy_j(y)
         return ke + pe
 
-    def contact_energy_j(self, y: List[float]) -> float:
+    def contact_energy_j(self, y: np.ndarray) -> float:
         """Return the elastic energy stored in the dog tooth contact [J]."""
-        pen = contact.penetration(self.d, y[X_SL] - self.p.sleeve.gear_chamfer_position_m,
+        d = self.d
+        pen = contact.penetration(d.half_pitch_arc_m, d.land_half_width_m, d.backlash_arc_m,
+                                  d.dog_pass_m, d.sin_dog, d.cos_dog, d.tan_dog,
+                                  y[X_SL] - self.p.sleeve.gear_chamfer_position_m,
                                   self._mesh_arc(y))[0]
         return 0.5 * self.p.gear.contact_stiffness_n_per_m * pen * pen if pen > 0.0 else 0.0
 
     # ---------------------------------------------------------------- stepping
-    def _substep(self, t_end: float) -> None:
-        # Guards are known to be <= 0 after a substep that crossed none ("settled"),
-        # under the same command and modes; then the end state's derivative is reused
-        # as the next first RK4 stage.
-        if not self._settled:
-            self._fire_instant()
-            if self.status != 'running':
+    def _advance(self, t_end: float) -> None:
+        """Run the compiled stepper to ``t_end``, calling the handler of each event."""
+        cascade = 0
+        while t_end - self.t > 1e-12 and self.status == 'running':
+            code, index, t, substeps = stepper.advance(
+                self.y, self.t, t_end, self.h_smooth, self.h_contact, GUARD_TABLE, self.P,
+                self.MU, self.M, self.W)
+            self.t = t
+            self.substeps += substeps
+            if code == stepper.NONFINITE:
+                self._fail(f'non-finite state at t = {self.t:.6f} s in phase '
+                           f'{self.phase.public_name}')
                 return
-        h_max = self.h_contact if self.phase in _CONTACT_PHASES else self.h_smooth
-        h = min(t_end - self.t, h_max)
-        y0 = self.y
-        y1 = self._rk4(y0, h)
-        hit = self._first_crossing(y0, y1, h)
-        if hit is not None:
-            h, y1, handler = hit
-            self._eval(y1)
-        self.y = y1
-        self.t += h
-        self.substeps += 1
-        moved = self._after_substep(h)
-        self._settled = hit is None and not moved
-        if hit is not None:
-            handler(self)
+            if code == stepper.REACHED:
+                return
+            cascade = cascade + 1 if code == stepper.INSTANT else 0
+            if cascade > MAX_CASCADE:
+                self._fail('transition cascade did not settle in phase '
+                           f'{self.phase.public_name}')
+                return
+            EVENTS[self.phase][index][2](self)
             self._eval(self.y)
-        if not all(map(math.isfinite, self.y)):
-            self._fail(f'non-finite state at t = {self.t:.6f} s in phase {self.phase.public_name}')
+            if not np.isfinite(self.y).all():
+                self._fail(f'non-finite state at t = {self.t:.6f} s in phase '
+                           f'{self.phase.public_name}')
 
-    def _rk4(self, y: List[float], h: float, k1: Optional[List[float]] = None) -> List[float]:
-        if k1 is None:
-            k1 = self._dy if self._settled and self._dy_at is y else self._rhs(y)
-        self._k1 = k1
-        k2 = self._rhs([a + 0.5 * h * b for a, b in zip(y, k1)])
-        k3 = self._rhs([a + 0.5 * h * b for a, b in zip(y, k2)])
-        k4 = self._rhs([a + h * b for a, b in zip(y, k3)])
-        h6 = h / 6.0
-        return [a + h6 * (b + 2.0 * (c + e) + g) for a, b, c, e, g in zip(y, k1, k2, k3, k4)]
-
-    def _guards(self, y: List[float]) -> List[float]:
-        self._eval(y)
-        return [g(self, y) for _, g, _ in EVENTS[self.phase]]
-
-    def _first_crossing(self, y0: List[float], y1: List[float], h: float):
-        """Locate the earliest guard crossing in (0, h]; None if no guard crosses."""
-        g1 = self._guards(y1)
-        crossed = [i for i, g in enumerate(g1) if g > 0.0]
-        if not crossed:
-            return None
-        k1 = self._k1
-        g0 = self._guards(y0)
-        best = None
-        for i in crossed:
-            hi, y_hi, g_hi = h, y1, g1[i]
-            if best is not None:
-                hi, y_hi = best[0], best[1]
-                g_hi = self._guards(y_hi)[i]
-                if g_hi <= 0.0:
-                    continue
-            hi, y_hi = self._locate(y0, k1, i, min(g0[i], 0.0), hi, y_hi, g_hi)
-            best = (hi, y_hi, EVENTS[self.phase][i][2])
-        return best
-
-    def _locate(self, y0: List[float], k1: List[float], i: int, g_lo: float, hi: float,
-                y_hi: List[float], g_hi: float):
-        """Shrink (0, hi] around the crossing of guard ``i`` (Illinois regula falsi)."""
-        tol = self.p.numerics.event_tolerance_s
-        lo, side = 0.0, 0
-        while hi - lo > tol:
-            mid = hi - g_hi * (hi - lo) / (g_hi - g_lo) if g_hi > g_lo else 0.5 * (lo + hi)
-            # Stay inside and close the bracket from both sides.
-            mid = min(max(mid, lo + 0.25 * tol), hi - 0.25 * tol)
-            y_mid = self._rk4(y0, mid, k1)
-            g = self._guards(y_mid)[i]
-            if g > 0.0:
-                hi, y_hi, g_hi = mid, y_mid, g
-                g_lo = g_lo * 0.5 if side == 1 else g_lo
-                side = 1
-            else:
-                lo, g_lo = mid, g
-                g_hi = g_hi * 0.5 if side == -1 else g_hi
-                side = -1
-        return hi, y_hi
-
-    def _fire_instant(self) -> None:
-        """Apply every transition whose guard is already positive (command changes)."""
-        for _ in range(MAX_CASCADE):
-            guards = self._guards(self.y)
-            fired = next((i for i, g in enumerate(guards) if g > 0.0), None)
-            if fired is None or self.status != 'running':
-                return
-            EVENTS[self.phase][fired][2](self)
-        self._fail(f'transition cascade did not settle in phase {self.phase.public_name}')
-
-    def _after_substep(self, h: float) -> bool:
-        """Apply quasi-static constraints and update the report; return True if y moved."""
-        y, p = self.y, self.p
-        self.tracker.update(self, h)
-        if self.phase == Phase.SYNCHRONIZATION and p.ring.axial_stiffness_n_per_m > 0.0:
-            # Quasi-static ring deflection moves the blocked sleeve; book its work.
-            new = max(self.fs, 0.0) / p.ring.axial_stiffness_n_per_m
-            old = self.ring_deflection_m
-            y[E_IN] += 0.5 * p.ring.axial_stiffness_n_per_m * (new + old) * (new - old)
-            self.ring_deflection_m = new
-            y[X_SL] = self.block_position_m + new
-            return True
-        return False
-
-    def _eval(self, y: List[float]) -> None:
-        self._dy, self._dy_at = self._rhs(y), y
+    def _eval(self, y: np.ndarray) -> None:
+        rhs(y, self._dy, self.P, self.MU, self.M, self.W)
 
     def _fail(self, message: str) -> None:
         self.status, self.message = 'failed', message
@@ -295,9 +273,8 @@ class Synchronizer(Dynamics, Transitions):
     def _finish_shift(self, outcome: str) -> None:
         self._report = self.tracker.finish(self, outcome)
 
-    def _mesh_arc(self, y: List[float]) -> float:
-        angle = wrap_angle(y[TH_O] - y[TH_G] + self.mesh_offset_rad, self.d.dog_pitch_rad)
-        return self.p.chamfer.gear_radius_m * angle
+    def _mesh_arc(self, y: np.ndarray) -> float:
+        return mesh_arc(y, self.P, self.M)
 
     def _set_mesh_angle(self) -> None:
         pitch = self.d.dog_pitch_rad

@@ -1,20 +1,19 @@
 """
-Transitions as data: per phase, the events (guard functions) and what they do.
+Transitions as data: per phase, the events (compiled guards) and what they do.
 
-A guard ``g(y)`` fires when it becomes positive.  The stepper locates the crossing
-inside the step (so transition times do not depend on the step size) and then calls
-the handler, which switches phase or mode and applies impacts (plastic, their kinetic
-energy loss booked in the ledger).
+A guard (``guards.guard``) fires when it becomes positive.  The stepper locates the
+crossing inside the step (so transition times do not depend on the step size) and
+then calls the handler, which switches phase or mode and applies impacts (plastic,
+their kinetic energy loss booked in the ledger).
 """
 
-from typing import Callable, Dict, List, Tuple
+from typing import Callable, Dict, Tuple
 
-from synchro_ros.model import contact
+import numpy as np
+
+from synchro_ros.model import guards as G
 from synchro_ros.model.phases import Phase
-from synchro_ros.model.state import (E_IMPACT, PHI_SR, V_SL, W_G, W_O, W_SR, X_SD, X_SL,
-                                     X_SR, Y_SD)
-
-INACTIVE = -1.0
+from synchro_ros.model.state import E_IMPACT, PHI_SR, V_SL, W_G, W_O, W_SR, X_SD, X_SL, X_SR, Y_SD
 
 
 def _sgn(x: float) -> float:
@@ -23,81 +22,6 @@ def _sgn(x: float) -> float:
 
 class Transitions:
     """Mixin of ``Synchronizer``: guards and handlers."""
-
-    # ---------------------------------------------------------------- guards
-    def _g_shift_start(self, y: List[float]) -> float:
-        return self.fs - self.d.neutral_hold_n
-
-    def _g_pull_back(self, y: List[float]) -> float:
-        if self.returning:
-            return INACTIVE
-        return -self.drive_force - self.d.neutral_hold_n
-
-    def _g_ring_contact(self, y: List[float]) -> float:
-        return INACTIVE if self.returning else y[X_SL] - self.p.ring.axial_gap_m
-
-    def _g_neutral_reached(self, y: List[float]) -> float:
-        return -y[X_SL] if self.returning else INACTIVE
-
-    def _g_detent_release(self, y: List[float]) -> float:
-        if self.detent_released:
-            return INACTIVE
-        return y[X_SL] - y[X_SD] - self.d.ramp_travel_m
-
-    def _g_ring_index(self, y: List[float]) -> float:
-        if self.ring_mode == 'hub':
-            return INACTIVE
-        return abs(y[PHI_SR]) - self.d.index_play_rad
-
-    def _g_ring_grip(self, y: List[float]) -> float:
-        if self.ring_mode != 'free':
-            return INACTIVE
-        return -self.ring_slip_sign * (y[W_G] - y[W_SR])
-
-    def _g_slip_zero(self, y: List[float]) -> float:
-        if self.ring_mode != 'hub' or self.cone_stuck:
-            return INACTIVE
-        return -self.slip_sign * (y[W_G] - y[W_O])
-
-    def _g_unstick(self, y: List[float]) -> float:
-        if self.ring_mode != 'hub' or not self.cone_stuck:
-            return INACTIVE
-        return abs(self.t_cone_required) - self.cone_static_capacity - 1e-9
-
-    def _g_ring_chamfer(self, y: List[float]) -> float:
-        if y[V_SL] <= 0.0 and self.fs <= 0.0:
-            return INACTIVE   # resting on (or leaving) the chamfers: no new impact
-        return y[X_SL] - self.p.sleeve.ring_chamfer_position_m
-
-    def _g_locked(self, y: List[float]) -> float:
-        return 1.0 if self.cone_stuck else INACTIVE
-
-    def _g_unblocked(self, y: List[float]) -> float:
-        if self.cone_stuck:
-            return INACTIVE
-        return self.index_torque - abs(self.f['cone_torque_nm']) - 1e-9
-
-    def _g_sleeve_released(self, y: List[float]) -> float:
-        return -self.fs
-
-    def _g_ring_aligned(self, y: List[float]) -> float:
-        return -self.index_sign * y[PHI_SR]
-
-    def _g_chamfer_separation(self, y: List[float]) -> float:
-        return -self.chamfer_force
-
-    def _g_dog_plane(self, y: List[float]) -> float:
-        return y[X_SL] - self.p.sleeve.gear_chamfer_position_m
-
-    def _g_contact(self, y: List[float]) -> float:
-        return contact.penetration(self.d, y[X_SL] - self.p.sleeve.gear_chamfer_position_m,
-                                   self._mesh_arc(y))[0]
-
-    def _g_chamfers_passed(self, y: List[float]) -> float:
-        return y[X_SL] - self.p.sleeve.gear_chamfer_position_m - self.d.dog_pass_m
-
-    def _g_end_stop(self, y: List[float]) -> float:
-        return y[X_SL] - self.p.sleeve.travel_m
 
     # ---------------------------------------------------------------- handlers
     def _impact(self, joule: float) -> None:
@@ -205,7 +129,7 @@ class Transitions:
             return
         self._stop_sleeve()
         self.block_position_m = self.y[X_SL] = self.p.sleeve.ring_chamfer_position_m
-        self.delta_omega_sync_start = self.y[W_G] - self.y[W_O]
+        self.delta_omega_sync_start = float(self.y[W_G] - self.y[W_O])
         self._enter(Phase.SYNCHRONIZATION, 'sleeve on the ring chamfers')
 
     def _h_locked(self) -> None:
@@ -270,39 +194,42 @@ class Transitions:
             self.ring_deflection_m = 0.0
 
 
-Guard = Callable[[Transitions, List[float]], float]
 Handler = Callable[[Transitions], None]
 T = Transitions
-_SLIP = (('slip_zero', T._g_slip_zero, T._h_slip_zero),
-         ('unstick', T._g_unstick, T._h_unstick))
-_PULL = (('pull_back', T._g_pull_back, T._h_pull_back),)
+_SLIP = (('slip_zero', G.SLIP_ZERO, T._h_slip_zero), ('unstick', G.UNSTICK, T._h_unstick))
+_PULL = (('pull_back', G.PULL_BACK, T._h_pull_back),)
 
-EVENTS: Dict[Phase, Tuple[Tuple[str, Guard, Handler], ...]] = {
-    Phase.NEUTRAL: (('shift_start', T._g_shift_start, T._h_shift_start),),
-    Phase.FIRST_FREE_FLY: (('ring_contact', T._g_ring_contact, T._h_ring_contact),
-                           ('neutral_reached', T._g_neutral_reached, T._h_neutral_reached),
+EVENTS: Dict[Phase, Tuple[Tuple[str, int, Handler], ...]] = {
+    Phase.NEUTRAL: (('shift_start', G.SHIFT_START, T._h_shift_start),),
+    Phase.FIRST_FREE_FLY: (('ring_contact', G.RING_CONTACT, T._h_ring_contact),
+                           ('neutral_reached', G.NEUTRAL_REACHED, T._h_neutral_reached),
                            ) + _PULL,
-    Phase.PRESYNC: (('detent_release', T._g_detent_release, T._h_detent_release),
-                    ('ring_index', T._g_ring_index, T._h_ring_index),
-                    ('ring_grip', T._g_ring_grip, T._h_ring_grip),
-                    ('ring_chamfer', T._g_ring_chamfer, T._h_ring_chamfer)) + _SLIP + _PULL,
-    Phase.SYNCHRONIZATION: (('locked', T._g_locked, T._h_locked),
-                            ('unblocked', T._g_unblocked, T._h_unblocked),
-                            ('sleeve_released', T._g_sleeve_released, T._h_sleeve_released),
+    Phase.PRESYNC: (('detent_release', G.DETENT_RELEASE, T._h_detent_release),
+                    ('ring_index', G.RING_INDEX, T._h_ring_index),
+                    ('ring_grip', G.RING_GRIP, T._h_ring_grip),
+                    ('ring_chamfer', G.RING_CHAMFER, T._h_ring_chamfer)) + _SLIP + _PULL,
+    Phase.SYNCHRONIZATION: (('locked', G.LOCKED, T._h_locked),
+                            ('unblocked', G.UNBLOCKED, T._h_unblocked),
+                            ('sleeve_released', G.SLEEVE_RELEASED, T._h_sleeve_released),
                             ) + _SLIP,
-    Phase.RING_UNBLOCKING: (('ring_aligned', T._g_ring_aligned, T._h_ring_aligned),
-                            ('chamfer_separation', T._g_chamfer_separation, T._h_pull_back),
+    Phase.RING_UNBLOCKING: (('ring_aligned', G.RING_ALIGNED, T._h_ring_aligned),
+                            ('chamfer_separation', G.CHAMFER_SEPARATION, T._h_pull_back),
                             ) + _PULL,
-    Phase.SECOND_FREE_FLY: (('dog_plane', T._g_dog_plane, T._h_dog_plane),) + _SLIP + _PULL,
-    Phase.SECOND_BUMP_START: (('contact', T._g_contact, T._h_contact),
-                              ('chamfers_passed', T._g_chamfers_passed, T._h_chamfers_passed),
+    Phase.SECOND_FREE_FLY: (('dog_plane', G.DOG_PLANE, T._h_dog_plane),) + _SLIP + _PULL,
+    Phase.SECOND_BUMP_START: (('contact', G.CONTACT, T._h_contact),
+                              ('chamfers_passed', G.CHAMFERS_PASSED, T._h_chamfers_passed),
                               ) + _SLIP + _PULL,
-    Phase.GEAR_TURNING: (('chamfers_passed', T._g_chamfers_passed, T._h_chamfers_passed),
+    Phase.GEAR_TURNING: (('chamfers_passed', G.CHAMFERS_PASSED, T._h_chamfers_passed),
                          ) + _SLIP + _PULL,
-    Phase.LAST_FREE_FLY: (('end_stop', T._g_end_stop, T._h_end_stop),) + _SLIP + _PULL,
-    Phase.ENGAGED: (('disengage', T._g_pull_back, T._h_pull_back),),
-    Phase.CLASH: (('disengage', T._g_pull_back, T._h_pull_back),),
+    Phase.LAST_FREE_FLY: (('end_stop', G.END_STOP, T._h_end_stop),) + _SLIP + _PULL,
+    Phase.ENGAGED: (('disengage', G.PULL_BACK, T._h_pull_back),),
+    Phase.CLASH: (('disengage', G.PULL_BACK, T._h_pull_back),),
 }
+
+# The guards each phase watches, for the compiled stepper (rows padded with -1).
+GUARD_TABLE = np.full((len(Phase), max(map(len, EVENTS.values()))), -1, dtype=np.int64)
+for _phase, _events in EVENTS.items():
+    GUARD_TABLE[_phase, :len(_events)] = [gid for _, gid, _ in _events]
 
 MESH_SITUATIONS = ('straight', 'flank_forward', 'flank_backward', 'tip_to_tip')
 
@@ -315,8 +242,3 @@ def classify_mesh(d: object, arc_m: float) -> str:
     if a > d.half_pitch_arc_m - 2.0 * d.land_half_width_m:
         return 'tip_to_tip'
     return 'flank_forward' if arc_m > 0.0 else 'flank_backward'
-
-
-def wrap_angle(angle: float, pitch: float) -> float:
-    """Wrap ``angle`` to [-pitch/2, pitch/2)."""
-    return (angle + 0.5 * pitch) % pitch - 0.5 * pitch

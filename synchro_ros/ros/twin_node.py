@@ -33,6 +33,7 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.model import Command, Phase, Synchronizer
+from synchro_ros.model.jit import warm_up
 from synchro_ros.ros import twin_core as core
 from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.twin_params_ros import declare_all
@@ -410,6 +411,9 @@ def _parse_namespaces(extra: List[str]) -> Optional[List[str]]:
 
 
 def _settle_gc() -> None:
+    # Load (or compile, the first time) the model's kernel before the timer runs, so the
+    # first ticks are not late.
+    warm_up()
     # After setup (rclpy, numpy, scipy, the model) the heap holds some 10^5 long-lived
     # objects; a full collection walks them all and shows as a multi-millisecond pause
     # in the 1 kHz stream. Freeze them out of the collector and collect the young

@@ -1,0 +1,28 @@
+"""
+The one place the model's kernel is compiled: numba's ``njit``, cached on disk.
+
+Without numba installed, or with ``NUMBA_DISABLE_JIT=1``, the kernel runs as the
+plain Python it is written in (same results, much slower).
+"""
+
+from typing import Callable
+
+try:
+    from numba import njit as _njit
+except ImportError:  # pragma: no cover - numba is a declared dependency
+    _njit = None
+
+COMPILED = _njit is not None
+
+
+def kernel(fn: Callable) -> Callable:
+    """Compile ``fn`` (float semantics of numpy: x/0 gives inf, caught as non-finite)."""
+    if _njit is None:
+        return fn
+    return _njit(cache=True, error_model='numpy', nogil=True)(fn)
+
+
+def warm_up() -> None:
+    """Compile the kernel, or load it from the cache, by simulating a short shift."""
+    from synchro_ros.model.simulate import simulate
+    simulate()

@@ -1,0 +1,186 @@
+"""
+The compiled stepping loop: RK4 substeps, guard watch, event location.
+
+``advance`` integrates from ``t`` towards ``t_end`` in substeps no longer than the
+phase allows and returns at ``t_end`` or at the first event: a guard that is already
+positive at the start (``INSTANT``, no time passes) or one that crosses zero inside a
+substep (``CROSSED``, located by Illinois regula falsi to the event tolerance).  The
+``Synchronizer`` then runs the event's handler (Python) and calls ``advance`` again.
+
+After a substep that crossed no guard and left the state alone ("settled"), the end
+derivative is reused as the next first RK4 stage and the guards are not re-checked
+at the start, since they are known to be <= 0 there under the same command.
+"""
+
+import math
+
+import numpy as np
+
+from synchro_ros.model.dynamics import (LAST_FREE_FLY, rhs, SECOND_BUMP_START,
+                                        SYNCHRONIZATION)
+from synchro_ros.model.guards import guard
+from synchro_ros.model.jit import kernel
+from synchro_ros.model.layout import (F_FRICTION_POWER_W, F_GEAR_TOOTH_AXIAL_N,  # noqa: I
+                                      F_KNOB_FORCE_N, F_SLEEVE_FORCE_N, M_BLOCK_POS, M_BUMP,
+                                      M_PEAK_KNOB, M_PEAK_POWER, M_PEAK_SLEEVE, M_PHASE,
+                                      M_RING_DEFL, M_TEMP_MAX, M_TRACKING, P_K_RING, P_TOL,
+                                      W_FS)
+from synchro_ros.model.state import E_IN, N_STATE, T_RING, X_SL
+
+REACHED, INSTANT, CROSSED, NONFINITE = 0, 1, 2, 3   # what ``advance`` stopped at
+# Rows of the scratch array: stages, trial states, guard values.
+_K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1 = range(12)
+
+
+@kernel
+def rk4(y, h, k1, P, MU, M, W, S, out):
+    """Write one RK4 step of length ``h`` from ``y`` (first stage ``k1``) into ``out``."""
+    tmp, k2, k3, k4 = S[_TMP], S[_K2], S[_K3], S[_K4]
+    for i in range(N_STATE):
+        tmp[i] = y[i] + 0.5 * h * k1[i]
+    rhs(tmp, k2, P, MU, M, W)
+    for i in range(N_STATE):
+        tmp[i] = y[i] + 0.5 * h * k2[i]
+    rhs(tmp, k3, P, MU, M, W)
+    for i in range(N_STATE):
+        tmp[i] = y[i] + h * k3[i]
+    rhs(tmp, k4, P, MU, M, W)
+    h6 = h / 6.0
+    for i in range(N_STATE):
+        out[i] = y[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+
+
+@kernel
+def _guard_at(gid, y, P, MU, M, W, S):
+    rhs(y, S[_DY], P, MU, M, W)
+    return guard(gid, y, P, M, W)
+
+
+@kernel
+def _locate(y0, k1, gid, g_lo, hi, y_hi, g_hi, P, MU, M, W, S):
+    """Shrink (0, hi] around the crossing of guard ``gid``; leave its end in ``y_hi``."""
+    tol = P[P_TOL]
+    lo, side = 0.0, 0
+    y_mid = S[_YMID]
+    while hi - lo > tol:
+        mid = hi - g_hi * (hi - lo) / (g_hi - g_lo) if g_hi > g_lo else 0.5 * (lo + hi)
+        # Stay inside and close the bracket from both sides.
+        mid = min(max(mid, lo + 0.25 * tol), hi - 0.25 * tol)
+        rk4(y0, mid, k1, P, MU, M, W, S, y_mid)
+        g = _guard_at(gid, y_mid, P, MU, M, W, S)
+        if g > 0.0:
+            hi, g_hi = mid, g
+            y_hi[:] = y_mid
+            g_lo = g_lo * 0.5 if side == 1 else g_lo
+            side = 1
+        else:
+            lo, g_lo = mid, g
+            g_hi = g_hi * 0.5 if side == -1 else g_hi
+            side = -1
+    return hi
+
+
+@kernel
+def _first_crossing(y0, h, guards, P, MU, M, W, S):
+    """Return (index in ``guards``, time) of the earliest crossing in (0, h]; (-1, h) if none."""
+    y1, k1 = S[_Y1], S[_K1]
+    n = len(guards)
+    g1, g0 = S[_G1], S[_G0]
+    rhs(y1, S[_DY], P, MU, M, W)
+    crossed = False
+    for i in range(n):
+        g1[i] = guard(guards[i], y1, P, M, W)
+        crossed = crossed or g1[i] > 0.0
+    if not crossed:
+        return -1, h
+    rhs(y0, S[_DY], P, MU, M, W)
+    for i in range(n):
+        g0[i] = guard(guards[i], y0, P, M, W)
+    best, best_h = -1, h
+    y_best, y_hi = S[_YBEST], S[_YHI]
+    for i in range(n):
+        if g1[i] <= 0.0:
+            continue
+        hi, g_hi = h, g1[i]
+        y_hi[:] = y1
+        if best >= 0:
+            hi = best_h
+            y_hi[:] = y_best
+            g_hi = _guard_at(guards[i], y_hi, P, MU, M, W, S)
+            if g_hi <= 0.0:
+                continue
+        best_h = _locate(y0, k1, guards[i], min(g0[i], 0.0), hi, y_hi, g_hi, P, MU, M, W, S)
+        best = i
+        y_best[:] = y_hi
+    y1[:] = y_best
+    return best, best_h
+
+
+@kernel
+def _after_substep(y, P, M, W):
+    """Update the shift's peaks, apply the quasi-static ring deflection; True if y moved."""
+    phase = int(M[M_PHASE])
+    if M[M_TRACKING] != 0.0:
+        if phase == SYNCHRONIZATION:
+            M[M_PEAK_SLEEVE] = max(M[M_PEAK_SLEEVE], W[F_SLEEVE_FORCE_N])
+            M[M_PEAK_KNOB] = max(M[M_PEAK_KNOB], W[F_KNOB_FORCE_N])
+        elif SECOND_BUMP_START <= phase <= LAST_FREE_FLY:
+            M[M_BUMP] = max(M[M_BUMP], W[F_GEAR_TOOTH_AXIAL_N])
+        M[M_PEAK_POWER] = max(M[M_PEAK_POWER], W[F_FRICTION_POWER_W])
+        M[M_TEMP_MAX] = max(M[M_TEMP_MAX], y[T_RING])
+    k = P[P_K_RING]
+    if phase == SYNCHRONIZATION and k > 0.0:
+        # Quasi-static ring deflection moves the blocked sleeve; book its work.
+        new = max(W[W_FS], 0.0) / k
+        old = M[M_RING_DEFL]
+        y[E_IN] += 0.5 * k * (new + old) * (new - old)
+        M[M_RING_DEFL] = new
+        y[X_SL] = M[M_BLOCK_POS] + new
+        return True
+    return False
+
+
+@kernel
+def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W):
+    """
+    Step ``y`` (in place) from ``t`` towards ``t_end``; stop at the first event.
+
+    :param table: guard numbers per phase, rows padded with -1 (``transitions``)
+    :return: (``REACHED``/``INSTANT``/``CROSSED``/``NONFINITE``, index of the event in
+        its phase's row or -1, time reached, substeps taken)
+    """
+    S = np.empty((12, N_STATE))
+    k1 = S[_K1]
+    settled = False
+    substeps = 0
+    while t_end - t > 1e-12:
+        phase = int(M[M_PHASE])
+        row = table[phase]
+        n = 0
+        while n < len(row) and row[n] >= 0:
+            n += 1
+        guards = row[:n]
+        if not settled:
+            rhs(y, k1, P, MU, M, W)
+            for i in range(len(guards)):
+                if guard(guards[i], y, P, M, W) > 0.0:
+                    return INSTANT, i, t, substeps
+        else:
+            k1[:] = S[_DY]
+        contact = SECOND_BUMP_START <= phase <= LAST_FREE_FLY
+        h = min(t_end - t, h_contact if contact else h_smooth)
+        rk4(y, h, k1, P, MU, M, W, S, S[_Y1])
+        hit, h = _first_crossing(y, h, guards, P, MU, M, W, S)
+        if hit >= 0:
+            rhs(S[_Y1], S[_DY], P, MU, M, W)
+        y[:] = S[_Y1]
+        t += h
+        substeps += 1
+        moved = _after_substep(y, P, M, W)
+        if hit >= 0:
+            return CROSSED, hit, t, substeps
+        for i in range(N_STATE):
+            if not math.isfinite(y[i]):
+                return NONFINITE, -1, t, substeps
+        settled = not moved
+    return REACHED, -1, t, substeps
