@@ -174,7 +174,7 @@ def test_sigint_stops_a_real_run(tmp_path):
                              '--runs', '100000', '--csv', str(path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ, **{batch_runs.ENGINE_ENV: 'loop'}))
-    time.sleep(2.5)
+    time.sleep(6.0)    # start-up and 100000 run specs take 1-3 s; the runs take minutes
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err

@@ -147,6 +147,9 @@ def main(command: str, argv: Sequence[str]) -> int:
     except SynchroError as err:
         print(f'{prog}: error: {err}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f'{prog}: interrupted before any run', file=sys.stderr)
+        return 130
     bar = batch_runs.ProgressBar(sys.stderr)
     engine = batch_runs.engine_name(options)
     status = 0

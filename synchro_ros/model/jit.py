@@ -16,10 +16,16 @@ COMPILED = _njit is not None
 
 
 def kernel(fn: Callable) -> Callable:
-    """Compile ``fn`` (float semantics of numpy: x/0 gives inf, caught as non-finite)."""
+    """
+    Compile ``fn``: float semantics of numpy (x/0 gives inf, caught as non-finite).
+
+    The kernel allocates nothing (callers pass scratch arrays), so it is compiled
+    without numba's reference counting (``_nrt=False``): with it, the atomic
+    increments numba emits around branches cost more than the arithmetic.
+    """
     if _njit is None:
         return fn
-    return _njit(cache=True, error_model='numpy', nogil=True)(fn)
+    return _njit(cache=True, error_model='numpy', nogil=True, _nrt=False)(fn)
 
 
 def warm_up() -> None:

@@ -2,15 +2,17 @@
 
 from dataclasses import dataclass, field
 import math
-from typing import Callable, Dict, List, Optional
+from typing import Callable, ClassVar, Dict, List, Optional
 
 import numpy as np
 
 from synchro_ros.errors import ConfigError
+from synchro_ros.model.layout import N_FORCES
 from synchro_ros.model.params import SynchroParams
 from synchro_ros.model.phases import Phase
-from synchro_ros.model.state import (Command, FORCE_NAMES, InitialState, PhaseEvent,
-                                     STATE_NAMES)
+from synchro_ros.model.state import (Command, FORCE_NAMES, InitialState, N_STATE,
+                                     PhaseEvent, STATE_NAMES)
+from synchro_ros.model.stepper import record
 from synchro_ros.model.synchronizer import Synchronizer
 
 Profile = Callable[[float, Phase], Command]
@@ -20,6 +22,7 @@ Profile = Callable[[float, Phase], Command]
 class StepProfile:
     """Knob force ``force_n`` from t = 0."""
 
+    time_only: ClassVar[bool] = True   # the command depends on time alone
     force_n: float
 
     def __call__(self, t_s: float, phase: Phase) -> Command:
@@ -31,6 +34,7 @@ class StepProfile:
 class RampProfile:
     """Knob force min(rate * t, force) from t = 0."""
 
+    time_only: ClassVar[bool] = True
     force_n: float
     rate_n_per_s: float
 
@@ -66,6 +70,7 @@ class DriverProfile:
 class VelocityProfile:
     """Commanded sleeve velocity (velocity-driven sleeve), constant from t = 0."""
 
+    time_only: ClassVar[bool] = True
     velocity_m_s: float
 
     def __call__(self, t_s: float, phase: Phase) -> Command:
@@ -117,29 +122,66 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
     """
     sync = model or Synchronizer(params, initial, mesh_angle_rad, seed, actuation_mode)
     n_max = int(math.ceil(duration_s / sample_s))
-    times, phases, rows, frows = [0.0], [int(sync.phase)], [tuple(sync.y)], \
-        [tuple(sync.f[k] for k in FORCE_NAMES)]
+    times, phases = np.empty(n_max + 1), np.empty(n_max + 1, dtype=np.int64)
+    data, fdata = np.empty((n_max + 1, N_STATE)), np.empty((n_max + 1, N_FORCES))
+    times[0], phases[0], data[0], fdata[0] = sync.t, sync.phase, sync.y, sync.W[:N_FORCES]
+    out = (times, phases, data, fdata)
+    run = _run_time_profile if getattr(profile, 'time_only', False) else _run_profile
+    n, report, events, commands = run(sync, profile, sample_s, n_max, settle_s, out)
+    n += 1
+    return SimulationResult(
+        times[:n], phases[:n],
+        {name: data[:n, i] for i, name in enumerate(STATE_NAMES)},
+        {name: fdata[:n, i] for i, name in enumerate(FORCE_NAMES)},
+        events, report, sync.status, sync.message, commands)
+
+
+def _run_profile(sync: Synchronizer, profile: Profile, sample_s: float, n_max: int,
+                 settle_s: float, out: tuple) -> tuple:
+    """Step sample by sample, asking ``profile`` for each command."""
     events: List[PhaseEvent] = []
-    report, end_at = None, None
-    commands = []
-    for _ in range(n_max):
+    report, end_at, commands, n = None, None, [], 0
+    while n < n_max:
         cmd = profile(sync.t, sync.phase)
         commands.append((sync.t, sample_s, cmd.knob_force_n, cmd.sleeve_velocity_m_s))
-        res = sync.step(sample_s, cmd)
-        times.append(res.time_s)
-        phases.append(int(res.phase))
-        rows.append(res.state)
-        frows.append(tuple(res.forces[k] for k in FORCE_NAMES))
-        events.extend(res.events)
-        if res.report is not None and report is None:
-            report = res.report
-            end_at = res.time_s + settle_s
-        if res.status != 'running' or (end_at is not None and res.time_s >= end_at):
+        sync.advance(sample_s, cmd.knob_force_n, cmd.sleeve_velocity_m_s)
+        n += 1
+        record(n, sync.t, sync.y, sync.M, sync.W, *out)
+        events.extend(sync.events)
+        if sync.report is not None and report is None:
+            report, end_at = sync.report, sync.t + settle_s
+        if sync.status != 'running' or (end_at is not None and sync.t >= end_at):
             break
-    data = np.array(rows)
-    fdata = np.array(frows)
-    return SimulationResult(
-        np.array(times), np.array(phases),
-        {name: data[:, i] for i, name in enumerate(STATE_NAMES)},
-        {name: fdata[:, i] for i, name in enumerate(FORCE_NAMES)},
-        events, report, sync.status, sync.message, commands)
+    return n, report, events, commands
+
+
+def _run_time_profile(sync: Synchronizer, profile: Profile, sample_s: float, n_max: int,
+                      settle_s: float, out: tuple, chunk: int = 50) -> tuple:
+    """Step a profile of time alone: commands computed ahead, samples in the kernel."""
+    starts, knob, velocity = np.empty(n_max), np.empty(n_max), np.empty(n_max)
+    filled, t = 0, sync.t
+
+    def fill(upto: int) -> None:
+        nonlocal filled, t
+        for i in range(filled, upto):   # sample start times, added up as the model does
+            cmd = profile(t, sync.phase)
+            starts[i], knob[i], velocity[i] = t, cmd.knob_force_n, cmd.sleeve_velocity_m_s
+            t = t + sample_s
+        filled = max(filled, upto)
+
+    events: List[PhaseEvent] = []
+    report, k, n = None, 0, n_max
+    while k < n and sync.status == 'running':
+        upto = min(n, k + chunk)
+        fill(upto)
+        k = sync.advance_samples(sample_s, knob, velocity, k, upto, out)
+        events.extend(sync.events)
+        if sync.report is not None and report is None:
+            report = sync.report
+            # Run on to the first sample that ends at or after report + settle_s.
+            end_at, n, t_end = sync.t + settle_s, k, sync.t
+            while t_end < end_at and n < n_max:
+                t_end, n = t_end + sample_s, n + 1
+    commands = [(float(starts[i]), sample_s, float(knob[i]), float(velocity[i]))
+                for i in range(k)]
+    return k, report, events, commands

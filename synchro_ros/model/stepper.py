@@ -14,22 +14,21 @@ at the start, since they are known to be <= 0 there under the same command.
 
 import math
 
-import numpy as np
-
 from synchro_ros.model.dynamics import (LAST_FREE_FLY, rhs, SECOND_BUMP_START,
                                         SYNCHRONIZATION)
 from synchro_ros.model.guards import guard
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import (F_FRICTION_POWER_W, F_GEAR_TOOTH_AXIAL_N,  # noqa: I
                                       F_KNOB_FORCE_N, F_SLEEVE_FORCE_N, M_BLOCK_POS, M_BUMP,
-                                      M_PEAK_KNOB, M_PEAK_POWER, M_PEAK_SLEEVE, M_PHASE,
-                                      M_RING_DEFL, M_TEMP_MAX, M_TRACKING, P_K_RING, P_TOL,
-                                      W_FS)
+                                      M_KNOB, M_PEAK_KNOB, M_PEAK_POWER, M_PEAK_SLEEVE,
+                                      M_PHASE, M_RING_DEFL, M_TEMP_MAX, M_TRACKING, M_VCMD,
+                                      N_FORCES, P_K_RING, P_TOL, W_FS)
 from synchro_ros.model.state import E_IN, N_STATE, T_RING, X_SL
 
 REACHED, INSTANT, CROSSED, NONFINITE = 0, 1, 2, 3   # what ``advance`` stopped at
-# Rows of the scratch array: stages, trial states, guard values.
+# Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
 _K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1 = range(12)
+N_SCRATCH = 12
 
 
 @kernel
@@ -48,6 +47,12 @@ def rk4(y, h, k1, P, MU, M, W, S, out):
     h6 = h / 6.0
     for i in range(N_STATE):
         out[i] = y[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+
+
+@kernel
+def _copy(dst, src):
+    for i in range(N_STATE):
+        dst[i] = src[i]
 
 
 @kernel
@@ -70,7 +75,7 @@ def _locate(y0, k1, gid, g_lo, hi, y_hi, g_hi, P, MU, M, W, S):
         g = _guard_at(gid, y_mid, P, MU, M, W, S)
         if g > 0.0:
             hi, g_hi = mid, g
-            y_hi[:] = y_mid
+            _copy(y_hi, y_mid)
             g_lo = g_lo * 0.5 if side == 1 else g_lo
             side = 1
         else:
@@ -102,17 +107,17 @@ def _first_crossing(y0, h, guards, P, MU, M, W, S):
         if g1[i] <= 0.0:
             continue
         hi, g_hi = h, g1[i]
-        y_hi[:] = y1
+        _copy(y_hi, y1)
         if best >= 0:
             hi = best_h
-            y_hi[:] = y_best
+            _copy(y_hi, y_best)
             g_hi = _guard_at(guards[i], y_hi, P, MU, M, W, S)
             if g_hi <= 0.0:
                 continue
         best_h = _locate(y0, k1, guards[i], min(g0[i], 0.0), hi, y_hi, g_hi, P, MU, M, W, S)
         best = i
-        y_best[:] = y_hi
-    y1[:] = y_best
+        _copy(y_best, y_hi)
+    _copy(y1, y_best)
     return best, best_h
 
 
@@ -141,15 +146,15 @@ def _after_substep(y, P, M, W):
 
 
 @kernel
-def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W):
+def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W, S):
     """
     Step ``y`` (in place) from ``t`` towards ``t_end``; stop at the first event.
 
     :param table: guard numbers per phase, rows padded with -1 (``transitions``)
+    :param S: scratch, ``N_SCRATCH`` rows of ``N_STATE``
     :return: (``REACHED``/``INSTANT``/``CROSSED``/``NONFINITE``, index of the event in
         its phase's row or -1, time reached, substeps taken)
     """
-    S = np.empty((12, N_STATE))
     k1 = S[_K1]
     settled = False
     substeps = 0
@@ -166,14 +171,14 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W):
                 if guard(guards[i], y, P, M, W) > 0.0:
                     return INSTANT, i, t, substeps
         else:
-            k1[:] = S[_DY]
+            _copy(k1, S[_DY])
         contact = SECOND_BUMP_START <= phase <= LAST_FREE_FLY
         h = min(t_end - t, h_contact if contact else h_smooth)
         rk4(y, h, k1, P, MU, M, W, S, S[_Y1])
         hit, h = _first_crossing(y, h, guards, P, MU, M, W, S)
         if hit >= 0:
             rhs(S[_Y1], S[_DY], P, MU, M, W)
-        y[:] = S[_Y1]
+        _copy(y, S[_Y1])
         t += h
         substeps += 1
         moved = _after_substep(y, P, M, W)
@@ -183,4 +188,47 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W):
             if not math.isfinite(y[i]):
                 return NONFINITE, -1, t, substeps
         settled = not moved
+    if not settled:
+        rhs(y, S[_DY], P, MU, M, W)   # leave W evaluated at the end state
     return REACHED, -1, t, substeps
+
+
+@kernel
+def advance_samples(y, t, dt, k, n, knob, velocity, h_smooth, h_contact, table, P, MU, M, W,
+                    S, T_out, PH_out, Y_out, F_out):
+    """
+    Step samples ``k`` .. ``n - 1``: each ``dt`` long under ``knob[k]``/``velocity[k]``.
+
+    After sample ``k`` its end time, phase, state and forces go to row ``k + 1`` of
+    ``T_out``, ``PH_out``, ``Y_out``, ``F_out``.  Each sample is exactly one
+    ``advance`` to ``t + dt`` (what ``Synchronizer.advance`` does), so the results are
+    those of stepping sample by sample.
+
+    :return: (code, event index, time reached, sample reached, end of that sample,
+        substeps) where the code is ``REACHED`` when all samples are done, else the
+        event that stopped sample ``k`` (the caller handles it and finishes the sample)
+    """
+    substeps = 0
+    while k < n:
+        M[M_KNOB], M[M_VCMD] = knob[k], velocity[k]
+        t_end = t + dt
+        code, index, t, taken = advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W,
+                                        S)
+        substeps += taken
+        if code != REACHED:
+            return code, index, t, k, t_end, substeps
+        t = t_end
+        record(k + 1, t, y, M, W, T_out, PH_out, Y_out, F_out)
+        k += 1
+    return REACHED, -1, t, k, t, substeps
+
+
+@kernel
+def record(row, t, y, M, W, T_out, PH_out, Y_out, F_out):
+    """Write time, phase, state and forces into row ``row`` of the output arrays."""
+    T_out[row] = t
+    PH_out[row] = int(M[M_PHASE])
+    for i in range(N_STATE):
+        Y_out[row, i] = y[i]
+    for i in range(N_FORCES):
+        F_out[row, i] = W[i]

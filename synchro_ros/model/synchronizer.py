@@ -74,6 +74,7 @@ class Synchronizer(Transitions):
         self.h_smooth, self.h_contact = self.d.steps_s(self.velocity_mode)
         self.j_hub_ring = self.p.output.inertia_kgm2 + self.p.ring.inertia_kgm2
         self.P, self.MU = L.pack_params(self.p, self.d), L.mu_table(self.d)
+        self.S = np.empty((stepper.N_SCRATCH, N_STATE))
         self.reset(initial if initial is not None else InitialState(), mesh_angle_rad, seed)
 
     # ---------------------------------------------------------------- public API
@@ -123,14 +124,13 @@ class Synchronizer(Transitions):
         self.knob_force_n = self.sleeve_velocity_cmd = 0.0
         self.tracker = ShiftTracker()
         self.status, self.message = 'running', ''
-        self._events: List[PhaseEvent] = []
-        self._report = None
+        self.events: List[PhaseEvent] = []
+        self.report: Optional[dict] = None
         self.substeps = 0
         self._eval(self.y)
 
     # Modes of the hybrid automaton and values of the last evaluation, kept in the
     # kernel's arrays (see ``layout``).
-    phase = _mode(L.M_PHASE, Phase)
     returning = _mode(L.M_RETURNING)
     cone_stuck = _mode(L.M_STUCK)
     detent_released = _mode(L.M_RELEASED)
@@ -147,6 +147,16 @@ class Synchronizer(Transitions):
     cone_static_capacity = _work(L.W_CONE_STATIC)
 
     @property
+    def phase(self) -> Phase:
+        """Return the phase of the hybrid automaton."""
+        return self._phase
+
+    @phase.setter
+    def phase(self, phase: Phase) -> None:
+        self._phase = Phase(phase)
+        self.M[L.M_PHASE] = self._phase
+
+    @property
     def ring_mode(self) -> str:
         """Return how the ring moves: ``hub`` (locked to it), ``free`` or ``gear``."""
         return L.RING_MODES[int(self.M[L.M_RING_MODE])]
@@ -158,7 +168,7 @@ class Synchronizer(Transitions):
     @property
     def f(self) -> Dict[str, float]:
         """Return the forces of physics.md section 3 at the last evaluated state."""
-        return dict(zip(FORCE_NAMES, self.W[:L.N_FORCES].tolist()))
+        return dict(zip(FORCE_NAMES, self.W.tolist()))
 
     def step(self, dt_s: float, command: Command = Command()) -> StepResult:
         """
@@ -169,27 +179,77 @@ class Synchronizer(Transitions):
         :raises ModelFault: when stepping a model that failed before
         :raises ConfigError: for a non-positive or non-finite ``dt_s`` or command
         """
+        start = self.substeps
+        self.advance(dt_s, command.knob_force_n, command.sleeve_velocity_m_s)
+        return StepResult(self.t, self._phase, tuple(self.y.tolist()), self.f, self.events,
+                          self.report, self.status, self.message, self.substeps - start)
+
+    def advance(self, dt_s: float, knob_force_n: float,
+                sleeve_velocity_m_s: float = 0.0) -> None:
+        """
+        Do what ``step`` does without building its result (for loops over many steps).
+
+        Afterwards ``y`` holds the state, ``W[:N_FORCES]`` the forces (in
+        ``FORCE_NAMES`` order), ``events`` the transitions of this step and ``report``
+        the shift report if a shift ended in it (else None).
+
+        :raises ModelFault: when stepping a model that failed before
+        :raises ConfigError: for a non-positive or non-finite ``dt_s`` or command
+        """
         if self.status == 'failed':
             raise ModelFault(f'cannot step a failed model: {self.message}')
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise ConfigError(f'dt_s = {dt_s!r} must be a positive finite number')
-        for name in ('knob_force_n', 'sleeve_velocity_m_s'):
-            if not math.isfinite(getattr(command, name)):
-                raise ConfigError(f'command {name} = {getattr(command, name)!r} is not finite')
-        self.knob_force_n = float(command.knob_force_n)
-        self.sleeve_velocity_cmd = float(command.sleeve_velocity_m_s)
-        self._events, self._report = [], None
-        t_end = self.t + dt_s
-        start = self.substeps
+        if not (math.isfinite(knob_force_n) and math.isfinite(sleeve_velocity_m_s)):
+            name, value = ('knob_force_n', knob_force_n) if not math.isfinite(knob_force_n) \
+                else ('sleeve_velocity_m_s', sleeve_velocity_m_s)
+            raise ConfigError(f'command {name} = {value!r} is not finite')
+        self.M[L.M_KNOB], self.M[L.M_VCMD] = knob_force_n, sleeve_velocity_m_s
+        self.events, self.report = [], None
+        self._finish(self.t + dt_s)
+
+    def advance_samples(self, dt_s: float, knob_force_n: np.ndarray,
+                        sleeve_velocity_m_s: np.ndarray, k: int, n: int, out: tuple) -> int:
+        """
+        Do ``advance(dt_s, knob_force_n[i], sleeve_velocity_m_s[i])`` for i = k .. n-1.
+
+        Each sample's end time, phase, state and forces go to row i + 1 of ``out`` =
+        (times, phases, states, forces) arrays.  Stops early after a sample with a
+        transition (``events`` and ``report`` then hold that sample's) or a failure.
+
+        :return: the next sample to step
+        :raises ConfigError: for a non-finite command
+        """
+        if self.status == 'failed':
+            raise ModelFault(f'cannot step a failed model: {self.message}')
+        bad = ~(np.isfinite(knob_force_n[k:n]) & np.isfinite(sleeve_velocity_m_s[k:n]))
+        if bad.any():
+            i = k + int(np.argmax(bad))
+            raise ConfigError(f'command at sample {i} = ({knob_force_n[i]!r}, '
+                              f'{sleeve_velocity_m_s[i]!r}) is not finite')
+        self.events, self.report = [], None
+        code, index, t, k, t_end, taken = stepper.advance_samples(
+            self.y, self.t, dt_s, k, n, knob_force_n, sleeve_velocity_m_s, self.h_smooth,
+            self.h_contact, GUARD_TABLE, self.P, self.MU, self.M, self.W, self.S, *out)
+        self.t = t
+        self.substeps += taken
+        if code == stepper.REACHED:
+            return k
+        self._finish(t_end, (code, index))
+        stepper.record(k + 1, self.t, self.y, self.M, self.W, *out)
+        return k + 1
+
+    def _finish(self, t_end: float, stop: Optional[tuple] = None) -> None:
+        """Step to ``t_end`` (handling ``stop`` first); leave W evaluated at the end."""
         try:
-            self._advance(t_end)
+            current = self._run_to(t_end, stop)
         except (ValueError, OverflowError, ZeroDivisionError) as err:
             self._fail(f'numerical error at t = {self.t:.6f} s: {err}')
+            current = False
         if self.status == 'running':
             self.t = t_end
-        self._eval(self.y)
-        return StepResult(self.t, self.phase, tuple(self.y.tolist()), self.f, self._events,
-                          self._report, self.status, self.message, self.substeps - start)
+        if not current:
+            self._eval(self.y)
 
     @property
     def time_s(self) -> float:
@@ -228,31 +288,40 @@ class Synchronizer(Transitions):
         return 0.5 * self.p.gear.contact_stiffness_n_per_m * pen * pen if pen > 0.0 else 0.0
 
     # ---------------------------------------------------------------- stepping
-    def _advance(self, t_end: float) -> None:
-        """Run the compiled stepper to ``t_end``, calling the handler of each event."""
+    def _run_to(self, t_end: float, stop: Optional[tuple] = None) -> bool:
+        """
+        Run the compiled stepper to ``t_end``, calling the handler of each event.
+
+        :param stop: (code, index) the stepper already stopped with at ``self.t``
+        :return: True if it stopped at ``t_end`` with ``W`` evaluated there
+        """
         cascade = 0
-        while t_end - self.t > 1e-12 and self.status == 'running':
-            code, index, t, substeps = stepper.advance(
-                self.y, self.t, t_end, self.h_smooth, self.h_contact, GUARD_TABLE, self.P,
-                self.MU, self.M, self.W)
-            self.t = t
-            self.substeps += substeps
+        while stop is not None or (t_end - self.t > 1e-12 and self.status == 'running'):
+            if stop is None:
+                code, index, t, substeps = stepper.advance(
+                    self.y, self.t, t_end, self.h_smooth, self.h_contact, GUARD_TABLE,
+                    self.P, self.MU, self.M, self.W, self.S)
+                self.t = t
+                self.substeps += substeps
+            else:
+                (code, index), stop = stop, None
             if code == stepper.NONFINITE:
                 self._fail(f'non-finite state at t = {self.t:.6f} s in phase '
                            f'{self.phase.public_name}')
-                return
+                return False
             if code == stepper.REACHED:
-                return
+                return True
             cascade = cascade + 1 if code == stepper.INSTANT else 0
             if cascade > MAX_CASCADE:
                 self._fail('transition cascade did not settle in phase '
                            f'{self.phase.public_name}')
-                return
-            EVENTS[self.phase][index][2](self)
+                return False
+            EVENTS[self._phase][index][2](self)
             self._eval(self.y)
             if not np.isfinite(self.y).all():
                 self._fail(f'non-finite state at t = {self.t:.6f} s in phase '
                            f'{self.phase.public_name}')
+        return False
 
     def _eval(self, y: np.ndarray) -> None:
         rhs(y, self._dy, self.P, self.MU, self.M, self.W)
@@ -262,7 +331,7 @@ class Synchronizer(Transitions):
 
     # ---------------------------------------------------------------- phase bookkeeping
     def _enter(self, phase: Phase, reason: str) -> None:
-        self._events.append(PhaseEvent(self.t, self.phase, phase, reason))
+        self.events.append(PhaseEvent(self.t, self.phase, phase, reason))
         self.phase = phase
         self.tracker.on_phase(self)
 
@@ -271,7 +340,7 @@ class Synchronizer(Transitions):
         self.tracker.note(self.t, reason)
 
     def _finish_shift(self, outcome: str) -> None:
-        self._report = self.tracker.finish(self, outcome)
+        self.report = self.tracker.finish(self, outcome)
 
     def _mesh_arc(self, y: np.ndarray) -> float:
         return mesh_arc(y, self.P, self.M)
