@@ -52,7 +52,7 @@ SECOND_FREE_FLY, SECOND_BUMP_START, GEAR_TURNING, LAST_FREE_FLY, ENGAGED, CLASH 
 HUB, FREE, GEAR = 0.0, 1.0, 2.0   # ring modes (``layout.RING_MODES``)
 
 
-@kernel
+@kernel(inline=True)
 def _sgn(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
@@ -89,7 +89,7 @@ def rhs(y, dy, P, MU, M, W):
 
 
 # -------------------------------------------------------------------- shared parts
-@kernel
+@kernel(inline=True)
 def _common(y, dy, P, M, W):
     wg, wo = y[W_G], y[W_O]
     W[W_DRAG_G] = -P[P_C1] * wg - P[P_T1] * math.tanh(wg / SMOOTH_OMEGA_RAD_S)
@@ -136,7 +136,7 @@ def _common(y, dy, P, M, W):
     dy[T_RING] = -P[P_H_TRANSFER] * (y[T_RING] - P[P_T_OIL]) / P[P_C_RING]
 
 
-@kernel
+@kernel(inline=True)
 def _sleeve_moves(y, dy, P, W, accel):
     """Integrate a free sleeve; charge input power and viscous drag."""
     v = y[V_SL]
@@ -146,7 +146,7 @@ def _sleeve_moves(y, dy, P, W, accel):
     dy[E_DRAG] += P[P_C_SLEEVE] * v * v
 
 
-@kernel
+@kernel(inline=True)
 def mu(slip, P, MU):
     """Return the cone friction coefficient at ``slip`` (table, or mu0 + slope*|slip|)."""
     a = abs(slip)
@@ -163,7 +163,7 @@ def mu(slip, P, MU):
     return P[P_MU0] + P[P_MU_SLOPE] * a
 
 
-@kernel
+@kernel(inline=True)
 def _boost(mu_, P):
     """Return the factor by which the hub boost surfaces raise the cone force."""
     if P[P_BOOST_TAN]:
@@ -171,7 +171,7 @@ def _boost(mu_, P):
     return 1.0
 
 
-@kernel
+@kernel(inline=True)
 def _cone_on_hub(y, dy, P, MU, M, W, f_axial, t_gear, t_hub, j_gear, j_hub):
     """Gear against a ring locked to the hub: slipping or stuck cone (Karnopp)."""
     wg, wo = y[W_G], y[W_O]
@@ -204,7 +204,7 @@ def _cone_on_hub(y, dy, P, MU, M, W, f_axial, t_gear, t_hub, j_gear, j_hub):
     dy[W_SR] = dy[W_O]
 
 
-@kernel
+@kernel(inline=True)
 def _cone_report(dy, P, W, f_cone, t_cone, power):
     W[F_CONE_AXIAL_N] = f_cone
     W[F_CONE_NORMAL_N] = f_cone / P[P_SIN_ALPHA]
@@ -215,7 +215,7 @@ def _cone_report(dy, P, W, f_cone, t_cone, power):
     dy[T_RING] += power / P[P_C_RING]
 
 
-@kernel
+@kernel(inline=True)
 def _free_gear(y, dy, P, MU, M, W):
     """Gear and hub apart, ring on the hub, cone unloaded (film only)."""
     _cone_on_hub(y, dy, P, MU, M, W, 0.0, W[W_DRAG_G], W[W_DRAG_O] - W[W_DRIVE_T], P[P_J1],
@@ -223,7 +223,7 @@ def _free_gear(y, dy, P, MU, M, W):
 
 
 # -------------------------------------------------------------------- phases
-@kernel
+@kernel(inline=True)
 def _first_free_fly(y, dy, P, MU, M, W):
     returning = M[M_RETURNING] != 0.0
     m = P[P_M_SLEEVE] + (0.0 if returning else P[P_M_CARRIED])
@@ -235,7 +235,7 @@ def _first_free_fly(y, dy, P, MU, M, W):
     W[F_DETENT_SPRING_N] = P[P_NK] * P[P_Y0]
 
 
-@kernel
+@kernel(inline=True)
 def _detent(y, dy, P, M, W):
     """Return the detent's axial force on the sleeve (pushing the ring) [N]."""
     v = y[V_SL]
@@ -257,7 +257,7 @@ def _detent(y, dy, P, M, W):
     return force
 
 
-@kernel
+@kernel(inline=True)
 def _presync(y, dy, P, MU, M, W):
     f_det = _detent(y, dy, P, M, W)
     accel = (W[W_FS] - f_det - P[P_C_SLEEVE] * y[V_SL]) / P[P_M_SLEEVE]
@@ -290,7 +290,7 @@ def _presync(y, dy, P, MU, M, W):
     _cone_report(dy, P, W, f_ax, t_cone, -t_cone * slip)
 
 
-@kernel
+@kernel(inline=True)
 def _synchronization(y, dy, P, MU, M, W):
     fs = W[W_FS]
     _cone_on_hub(y, dy, P, MU, M, W, fs, W[W_DRAG_G], W[W_DRAG_O] - W[W_DRIVE_T], P[P_J1],
@@ -304,7 +304,7 @@ def _synchronization(y, dy, P, MU, M, W):
     W[F_HUB_LUG_NORMAL_N] = max(abs(W[F_CONE_TORQUE_NM]) - W[W_INDEX_T], 0.0) / P[P_R_RING]
 
 
-@kernel
+@kernel(inline=True)
 def _ring_unblocking(y, dy, P, M, W):
     """Sleeve turns the ring (stuck on the gear) back: one degree of freedom."""
     v, sig = y[V_SL], M[M_INDEX_SIGN]
@@ -334,7 +334,7 @@ def _ring_unblocking(y, dy, P, M, W):
     W[F_DETENT_FRICTION_N] = abs(f_res)
 
 
-@kernel
+@kernel(inline=True)
 def _free_sleeve(y, dy, P, W, f_contact):
     """Integrate the sleeve off its constraints; return the strut push on the ring."""
     v = y[V_SL]
@@ -355,7 +355,7 @@ def mesh_arc(y, P, M):
     return P[P_R_GEAR] * angle
 
 
-@kernel
+@kernel(inline=True)
 def _dog(y, dy, P, MU, M, W):
     """Phases 6 to 8: penalty contact of the sleeve teeth with the dog teeth."""
     z = y[X_SL] - P[P_X_GEAR_CHAMFER]

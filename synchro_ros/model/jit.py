@@ -15,17 +15,22 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
 COMPILED = _njit is not None
 
 
-def kernel(fn: Callable) -> Callable:
+def kernel(fn: Callable = None, inline: bool = False) -> Callable:
     """
     Compile ``fn``: float semantics of numpy (x/0 gives inf, caught as non-finite).
 
     The kernel allocates nothing (callers pass scratch arrays), so it is compiled
     without numba's reference counting (``_nrt=False``): with it, the atomic
     increments numba emits around branches cost more than the arithmetic.
+    ``inline=True`` (small helpers) inlines ``fn`` into its callers before typing,
+    which saves passing the arrays on every call.
     """
+    if fn is None:
+        return lambda f: kernel(f, inline)
     if _njit is None:
         return fn
-    return _njit(cache=True, error_model='numpy', nogil=True, _nrt=False)(fn)
+    return _njit(cache=True, error_model='numpy', nogil=True, _nrt=False,
+                 inline='always' if inline else 'never')(fn)
 
 
 def warm_up() -> None:

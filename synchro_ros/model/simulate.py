@@ -2,7 +2,7 @@
 
 from dataclasses import dataclass, field
 import math
-from typing import Callable, ClassVar, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -22,19 +22,21 @@ Profile = Callable[[float, Phase], Command]
 class StepProfile:
     """Knob force ``force_n`` from t = 0."""
 
-    time_only: ClassVar[bool] = True   # the command depends on time alone
     force_n: float
 
     def __call__(self, t_s: float, phase: Phase) -> Command:
         """Return the command at time ``t_s``."""
         return Command(knob_force_n=self.force_n)
 
+    def series(self, t_s: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Return knob force and sleeve velocity at the times ``t_s`` (time-only profile)."""
+        return np.full_like(t_s, self.force_n), np.zeros_like(t_s)
+
 
 @dataclass(frozen=True)
 class RampProfile:
     """Knob force min(rate * t, force) from t = 0."""
 
-    time_only: ClassVar[bool] = True
     force_n: float
     rate_n_per_s: float
 
@@ -42,6 +44,12 @@ class RampProfile:
         """Return the command at time ``t_s``."""
         return Command(knob_force_n=math.copysign(min(abs(self.rate_n_per_s) * t_s,
                                                       abs(self.force_n)), self.force_n))
+
+    def series(self, t_s: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Return knob force and sleeve velocity at the times ``t_s`` (time-only profile)."""
+        knob = np.copysign(np.minimum(abs(self.rate_n_per_s) * t_s, abs(self.force_n)),
+                           self.force_n)
+        return knob, np.zeros_like(t_s)
 
 
 @dataclass
@@ -70,12 +78,15 @@ class DriverProfile:
 class VelocityProfile:
     """Commanded sleeve velocity (velocity-driven sleeve), constant from t = 0."""
 
-    time_only: ClassVar[bool] = True
     velocity_m_s: float
 
     def __call__(self, t_s: float, phase: Phase) -> Command:
         """Return the command at time ``t_s``."""
         return Command(sleeve_velocity_m_s=self.velocity_m_s)
+
+    def series(self, t_s: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Return knob force and sleeve velocity at the times ``t_s`` (time-only profile)."""
+        return np.zeros_like(t_s), np.full_like(t_s, self.velocity_m_s)
 
 
 def make_profile(name: str, force_n: float, ramp_rate_n_per_s: float = 2000.0) -> Profile:
@@ -126,7 +137,7 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
     data, fdata = np.empty((n_max + 1, N_STATE)), np.empty((n_max + 1, N_FORCES))
     times[0], phases[0], data[0], fdata[0] = sync.t, sync.phase, sync.y, sync.W[:N_FORCES]
     out = (times, phases, data, fdata)
-    run = _run_time_profile if getattr(profile, 'time_only', False) else _run_profile
+    run = _run_series if hasattr(profile, 'series') else _run_profile
     n, report, events, commands = run(sync, profile, sample_s, n_max, settle_s, out)
     n += 1
     return SimulationResult(
@@ -155,33 +166,23 @@ def _run_profile(sync: Synchronizer, profile: Profile, sample_s: float, n_max: i
     return n, report, events, commands
 
 
-def _run_time_profile(sync: Synchronizer, profile: Profile, sample_s: float, n_max: int,
-                      settle_s: float, out: tuple, chunk: int = 50) -> tuple:
+def _run_series(sync: Synchronizer, profile: Profile, sample_s: float, n_max: int,
+                settle_s: float, out: tuple) -> tuple:
     """Step a profile of time alone: commands computed ahead, samples in the kernel."""
-    starts, knob, velocity = np.empty(n_max), np.empty(n_max), np.empty(n_max)
-    filled, t = 0, sync.t
-
-    def fill(upto: int) -> None:
-        nonlocal filled, t
-        for i in range(filled, upto):   # sample start times, added up as the model does
-            cmd = profile(t, sync.phase)
-            starts[i], knob[i], velocity[i] = t, cmd.knob_force_n, cmd.sleeve_velocity_m_s
-            t = t + sample_s
-        filled = max(filled, upto)
-
+    # Sample start times, added up one by one as the model does (accumulate is sequential).
+    starts = np.add.accumulate(np.concatenate(([sync.t], np.full(n_max - 1, sample_s))))
+    knob, velocity = profile.series(starts)
     events: List[PhaseEvent] = []
     report, k, n = None, 0, n_max
     while k < n and sync.status == 'running':
-        upto = min(n, k + chunk)
-        fill(upto)
-        k = sync.advance_samples(sample_s, knob, velocity, k, upto, out)
+        k = sync.advance_samples(sample_s, knob, velocity, k, n, out)
         events.extend(sync.events)
         if sync.report is not None and report is None:
             report = sync.report
             # Run on to the first sample that ends at or after report + settle_s.
-            end_at, n, t_end = sync.t + settle_s, k, sync.t
-            while t_end < end_at and n < n_max:
-                t_end, n = t_end + sample_s, n + 1
-    commands = [(float(starts[i]), sample_s, float(knob[i]), float(velocity[i]))
-                for i in range(k)]
+            end_at = sync.t + settle_s
+            n = k if sync.t >= end_at else min(n, k + 1 + int(np.searchsorted(
+                starts[k:] + sample_s, end_at)))
+    commands = list(zip(starts[:k].tolist(), [sample_s] * k, knob[:k].tolist(),
+                        velocity[:k].tolist()))
     return k, report, events, commands

@@ -25,7 +25,7 @@ from synchro_ros.model.layout import (F_FRICTION_POWER_W, F_GEAR_TOOTH_AXIAL_N, 
                                       N_FORCES, P_K_RING, P_TOL, W_FS)
 from synchro_ros.model.state import E_IN, N_STATE, T_RING, X_SL
 
-REACHED, INSTANT, CROSSED, NONFINITE = 0, 1, 2, 3   # what ``advance`` stopped at
+REACHED, INSTANT, CROSSED, NONFINITE, BAD_COMMAND = 0, 1, 2, 3, 4   # why a kernel stopped
 # Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
 _K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1 = range(12)
 N_SCRATCH = 12
@@ -49,7 +49,7 @@ def rk4(y, h, k1, P, MU, M, W, S, out):
         out[i] = y[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
 
 
-@kernel
+@kernel(inline=True)
 def _copy(dst, src):
     for i in range(N_STATE):
         dst[i] = src[i]
@@ -205,11 +205,14 @@ def advance_samples(y, t, dt, k, n, knob, velocity, h_smooth, h_contact, table, 
     those of stepping sample by sample.
 
     :return: (code, event index, time reached, sample reached, end of that sample,
-        substeps) where the code is ``REACHED`` when all samples are done, else the
-        event that stopped sample ``k`` (the caller handles it and finishes the sample)
+        substeps) where the code is ``REACHED`` when all samples are done,
+        ``BAD_COMMAND`` for a non-finite command at sample ``k`` (not stepped), else
+        the event that stopped sample ``k`` (the caller handles it and finishes it)
     """
     substeps = 0
     while k < n:
+        if not (math.isfinite(knob[k]) and math.isfinite(velocity[k])):
+            return BAD_COMMAND, -1, t, k, t, substeps
         M[M_KNOB], M[M_VCMD] = knob[k], velocity[k]
         t_end = t + dt
         code, index, t, taken = advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W,
@@ -223,7 +226,7 @@ def advance_samples(y, t, dt, k, n, knob, velocity, h_smooth, h_contact, table, 
     return REACHED, -1, t, k, t, substeps
 
 
-@kernel
+@kernel(inline=True)
 def record(row, t, y, M, W, T_out, PH_out, Y_out, F_out):
     """Write time, phase, state and forces into row ``row`` of the output arrays."""
     T_out[row] = t

@@ -222,11 +222,8 @@ class Synchronizer(Transitions):
         """
         if self.status == 'failed':
             raise ModelFault(f'cannot step a failed model: {self.message}')
-        bad = ~(np.isfinite(knob_force_n[k:n]) & np.isfinite(sleeve_velocity_m_s[k:n]))
-        if bad.any():
-            i = k + int(np.argmax(bad))
-            raise ConfigError(f'command at sample {i} = ({knob_force_n[i]!r}, '
-                              f'{sleeve_velocity_m_s[i]!r}) is not finite')
+        if not (math.isfinite(dt_s) and dt_s > 0.0):
+            raise ConfigError(f'dt_s = {dt_s!r} must be a positive finite number')
         self.events, self.report = [], None
         code, index, t, k, t_end, taken = stepper.advance_samples(
             self.y, self.t, dt_s, k, n, knob_force_n, sleeve_velocity_m_s, self.h_smooth,
@@ -235,6 +232,9 @@ class Synchronizer(Transitions):
         self.substeps += taken
         if code == stepper.REACHED:
             return k
+        if code == stepper.BAD_COMMAND:
+            raise ConfigError(f'command at sample {k} = ({knob_force_n[k]!r}, '
+                              f'{sleeve_velocity_m_s[k]!r}) is not finite')
         self._finish(t_end, (code, index))
         stepper.record(k + 1, self.t, self.y, self.M, self.W, *out)
         return k + 1
