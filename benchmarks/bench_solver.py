@@ -73,22 +73,22 @@ def solve(f, event, y0, method, rtol):
     return out.t_events[0][0]
 
 
-def timed(fn, repeat=5):
-    """Return (result, best wall time over ``repeat`` runs)."""
+def timed(fn, repeat=20, setup=lambda: None):
+    """Return (result, best wall time over ``repeat`` runs of ``fn(setup())``)."""
     best, value = math.inf, None
     for _ in range(repeat):
+        arg = setup()
         t0 = time.perf_counter()
-        value = fn()
+        value = fn(arg)
         best = min(best, time.perf_counter() - t0)
     return value, best
 
 
-def model_sync_time(start: Synchronizer) -> float:
-    """Step a copy of the model through synchronization; return its duration."""
-    sync = copy.deepcopy(start)
+def model_sync_time(sync: Synchronizer, dt_s: float) -> float:
+    """Step the model through synchronization in steps of ``dt_s``; return its duration."""
     t_start = sync.t          # the solvers start from this state too
     while sync.phase == Phase.SYNCHRONIZATION:
-        sync.step(1e-3, Command(KNOB_N))
+        sync.advance(dt_s, KNOB_N)
     return sync.tracker.phase_start['ring_unblocking'] - t_start
 
 
@@ -99,19 +99,23 @@ def main() -> None:
     y0 = np.array([y[W_G], y[W_O], y[TH_O] - y[TH_D], y[W_D]])
     f, event = rhs_factory(start)
     t_ref = solve(f, event, y0, 'LSODA', 1e-12)
-    rows = [('model (RK4, 1 ms, events located)', *timed(lambda: model_sync_time(start)))]
+    # The model's internal RK4 substep is 1 ms either way; dt_s is how often the caller
+    # takes the state (1 ms: every substep, as the twin at 1 kHz).
+    rows = [(f'model (RK4 1 ms, events), steps of {dt * 1e3:g} ms',
+             *timed(lambda s, dt=dt: model_sync_time(s, dt), setup=lambda: copy.deepcopy(start)))
+            for dt in (1e-3, 1e-2)]
     for method in ('RK45', 'LSODA'):
         for rtol in (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7, 1e-8):
             t = solve(f, event, y0, method, rtol)
             if abs(t / t_ref - 1.0) <= 1e-3:
                 break
         rows.append((f'solve_ivp {method} rtol={rtol:g}',
-                     *timed(lambda m=method, r=rtol: solve(f, event, y0, m, r))))
+                     *timed(lambda _, m=method, r=rtol: solve(f, event, y0, m, r))))
     print(f'synchronization phase, reference sync time {t_ref * 1e3:.4f} ms (LSODA 1e-12)')
     model_wall = rows[0][2]
     for name, t, wall in rows:
-        print(f'  {name:36s} sync {t * 1e3:9.4f} ms  error {t / t_ref - 1:+.2e}  '
-              f'wall {wall * 1e3:7.2f} ms  model speed-up {wall / model_wall:5.2f}x')
+        print(f'  {name:42s} sync {t * 1e3:9.4f} ms  error {t / t_ref - 1:+.2e}  '
+              f'wall {wall * 1e3:7.3f} ms  model (1 ms steps) speed-up {wall / model_wall:6.1f}x')
 
 
 if __name__ == '__main__':

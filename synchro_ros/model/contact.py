@@ -20,7 +20,7 @@ from synchro_ros.model.jit import kernel
 FRICTION_SPEED_M_S = 0.05  # regularisation of the Coulomb sign (keeps h = 1e-4 stable)
 
 
-@kernel
+@kernel(inline=True)
 def penetration(half_pitch, land, backlash, dog_pass, sin_dog, cos_dog, tan_dog, z, s):
     """
     Return the normal penetration [m] and its unit gradient in (z, abs(s)).
@@ -42,7 +42,7 @@ def penetration(half_pitch, land, backlash, dog_pass, sin_dog, cos_dog, tan_dog,
     return best
 
 
-@kernel
+@kernel(inline=True)
 def dog_force(half_pitch, land, backlash, dog_pass, sin_dog, cos_dog, tan_dog, k, c, mu, z,
               s, v, sdot):
     """

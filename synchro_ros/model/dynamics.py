@@ -347,7 +347,7 @@ def _free_sleeve(y, dy, P, W, f_contact):
     return max(f_res, 0.0)
 
 
-@kernel
+@kernel(inline=True)
 def mesh_arc(y, P, M):
     """Return the arc offset of a sleeve tooth from the centre of its gap [m]."""
     pitch = P[P_PITCH]

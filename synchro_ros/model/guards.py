@@ -31,7 +31,7 @@ GUARD_NAMES = ('shift_start', 'pull_back', 'ring_contact', 'neutral_reached',
  CHAMFER_SEPARATION, DOG_PLANE, CONTACT, CHAMFERS_PASSED, END_STOP) = range(len(GUARD_NAMES))
 
 
-@kernel
+@kernel(inline=True)
 def guard(gid, y, P, M, W):  # noqa: C901 - one branch per guard, as a table
     """Return the value of guard ``gid`` at ``y`` (fires when positive)."""
     returning = M[M_RETURNING] != 0.0
