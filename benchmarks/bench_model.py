@@ -66,13 +66,16 @@ def speed() -> None:
         pr = load_preset(preset)
         args = (pr.params, StepProfile(pr.knob_force_n), pr.initial, 0.05)
         simulate(*args)
-        n, t0 = 5, time.perf_counter()
-        for _ in range(n):
+        walls = []
+        for _ in range(20):
+            t0 = time.perf_counter()
             res = simulate(*args, settle_s=0.0)
-        wall = (time.perf_counter() - t0) / n
+            walls.append(time.perf_counter() - t0)
+        best, median = min(walls), sorted(walls)[len(walls) // 2]
         sim = res.report['shift_time_s'] + res.report['phase_start_s.first_free_fly']
-        print(f'{preset:14s} one shift: wall {1e3 * wall:.1f} ms, simulated {1e3 * sim:.1f} ms,'
-              f' {sim / wall:.1f}x faster than real time')
+        print(f'{preset:14s} one shift (1 ms samples): wall best {1e3 * best:.2f} ms, median '
+              f'{1e3 * median:.2f} ms, simulated {1e3 * sim:.1f} ms: {sim / best:.0f}x '
+              f'(median {sim / median:.0f}x) faster than real time')
 
 
 if __name__ == '__main__':

@@ -2,8 +2,10 @@
 The model's stepping against scipy ``solve_ivp`` on the same equations, same accuracy.
 
 The synchronization phase of the default car shift (cone friction, drag, oil film,
-elastic driveline with vehicle inertia) is integrated three ways from the same start
-state: the model (``Synchronizer.step`` at 1 ms, its default accuracy) and
+elastic driveline with vehicle inertia) is integrated from the same start state by
+the model at its default accuracy (RK4 substeps of 1 ms, events located to 1e-8 s;
+keeping every 1 ms sample, either inside the kernel or one ``advance`` call per
+sample, or per 10 ms) and by
 ``solve_ivp`` with RK45 and LSODA at the loosest tolerance whose sync time is within
 0.1 % of a tight reference.  Printed side by side: sync-time error and wall time,
 and the model's speed-up over each solver.
@@ -26,7 +28,8 @@ from synchro_ros.io.config import load_preset  # noqa: E402
 from synchro_ros.model import Command, Phase, Synchronizer  # noqa: E402
 from synchro_ros.model.derived import Derived  # noqa: E402
 from synchro_ros.model.dynamics import SMOOTH_OMEGA_RAD_S  # noqa: E402
-from synchro_ros.model.state import TH_D, TH_O, W_D, W_G, W_O  # noqa: E402
+from synchro_ros.model.state import (FORCE_NAMES, N_STATE, TH_D, TH_O, W_D, W_G,  # noqa: E402
+                                     W_O)
 
 KNOB_N = 70.0
 
@@ -92,6 +95,18 @@ def model_sync_time(sync: Synchronizer, dt_s: float) -> float:
     return sync.tracker.phase_start['ring_unblocking'] - t_start
 
 
+def model_sync_time_sampled(sync: Synchronizer) -> float:
+    """Let the kernel step and record 1 ms samples until synchronization ends."""
+    n = 1000
+    out = (np.empty(n + 1), np.empty(n + 1, dtype=np.int64), np.empty((n + 1, N_STATE)),
+           np.empty((n + 1, len(FORCE_NAMES))))
+    knob, velocity = np.full(n, KNOB_N), np.zeros(n)
+    t_start, k = sync.t, 0
+    while sync.phase == Phase.SYNCHRONIZATION:
+        k = sync.advance_samples(1e-3, knob, velocity, k, n, out)
+    return sync.tracker.phase_start['ring_unblocking'] - t_start
+
+
 def main() -> None:
     """Print the comparison."""
     start = sync_start()
@@ -101,9 +116,11 @@ def main() -> None:
     t_ref = solve(f, event, y0, 'LSODA', 1e-12)
     # The model's internal RK4 substep is 1 ms either way; dt_s is how often the caller
     # takes the state (1 ms: every substep, as the twin at 1 kHz).
-    rows = [(f'model (RK4 1 ms, events), steps of {dt * 1e3:g} ms',
-             *timed(lambda s, dt=dt: model_sync_time(s, dt), setup=lambda: copy.deepcopy(start)))
-            for dt in (1e-3, 1e-2)]
+    fresh = lambda: copy.deepcopy(start)  # noqa: E731
+    rows = [('model, 1 ms samples kept by the kernel', *timed(model_sync_time_sampled,
+                                                              setup=fresh))]
+    rows += [(f'model, advance() calls of {dt * 1e3:g} ms',
+              *timed(lambda s, dt=dt: model_sync_time(s, dt), setup=fresh)) for dt in (1e-3, 1e-2)]
     for method in ('RK45', 'LSODA'):
         for rtol in (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7, 1e-8):
             t = solve(f, event, y0, method, rtol)
@@ -115,7 +132,7 @@ def main() -> None:
     model_wall = rows[0][2]
     for name, t, wall in rows:
         print(f'  {name:42s} sync {t * 1e3:9.4f} ms  error {t / t_ref - 1:+.2e}  '
-              f'wall {wall * 1e3:7.3f} ms  model (1 ms steps) speed-up {wall / model_wall:6.1f}x')
+              f'wall {wall * 1e3:7.3f} ms  model speed-up {wall / model_wall:6.1f}x')
 
 
 if __name__ == '__main__':

@@ -1,0 +1,100 @@
+"""The compiled kernel: its fast paths agree exactly with stepping one call at a time."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from synchro_ros.errors import ConfigError
+from synchro_ros.io.config import load_preset
+from synchro_ros.model import (Command, FORCE_NAMES, Phase, RampProfile, simulate, StepProfile,
+                               Synchronizer, VelocityProfile)
+from synchro_ros.model import jit
+from synchro_ros.model.transitions import EVENTS, GUARD_TABLE
+
+CAR = load_preset('passenger_car')
+
+
+def _as_python_profile(profile):
+    """Hide ``series`` so that simulate() steps the profile sample by sample."""
+    return lambda t, phase: profile(t, phase)
+
+
+@pytest.mark.parametrize('profile,mode', [
+    (StepProfile(70.0), 'force'), (StepProfile(40.0), 'force'),
+    (RampProfile(70.0, 900.0), 'force'), (VelocityProfile(0.05), 'velocity')])
+def test_sampling_in_the_kernel_equals_sample_by_sample(profile, mode):
+    args = {'params': CAR.params, 'initial': CAR.initial, 'mesh_angle_rad': 0.1,
+            'actuation_mode': mode}
+    fast = simulate(profile=profile, **args)
+    slow = simulate(profile=_as_python_profile(profile), **args)
+    assert fast.report == slow.report and fast.report is not None
+    assert np.array_equal(fast.time_s, slow.time_s)
+    assert np.array_equal(fast.phase, slow.phase)
+    for name in fast.states:
+        assert np.array_equal(fast.states[name], slow.states[name]), name
+    for name in FORCE_NAMES:
+        assert np.array_equal(fast.forces[name], slow.forces[name]), name
+    assert fast.events == slow.events and fast.commands == slow.commands
+
+
+def test_advance_equals_step_and_leaves_forces_at_the_end_state():
+    a, b = Synchronizer(CAR.params, CAR.initial, 0.05), Synchronizer(CAR.params, CAR.initial,
+                                                                     0.05)
+    for _ in range(200):
+        res = a.step(1e-3, Command(70.0))
+        b.advance(1e-3, 70.0)
+        assert res.state == tuple(b.y.tolist()) and res.forces == b.f
+        assert res.events == b.events and res.report == b.report
+    probe = Synchronizer(CAR.params, CAR.initial, 0.05)
+    probe.y[:], probe.phase = b.y, b.phase
+    for name in ('returning', 'cone_stuck', 'detent_released', 'ring_mode', 'slip_sign',
+                 'index_sign', 'mesh_offset_rad', 'knob_force_n', 'ring_deflection_m'):
+        setattr(probe, name, getattr(b, name))
+    probe._eval(probe.y)
+    assert probe.f == b.f     # the forces returned are those of the end state
+
+
+def test_non_finite_sampled_command_is_refused_before_stepping():
+    sync = Synchronizer(CAR.params, CAR.initial, 0.05)
+    n = 5
+    out = (np.empty(n + 1), np.empty(n + 1, dtype=np.int64), np.empty((n + 1, sync.y.size)),
+           np.empty((n + 1, len(FORCE_NAMES))))
+    knob = np.full(n, 70.0)
+    knob[3] = math.nan
+    with pytest.raises(ConfigError, match='sample 3'):
+        k = 0
+        while k < n:
+            k = sync.advance_samples(1e-3, knob, np.zeros(n), k, n, out)
+    assert sync.t == pytest.approx(3e-3)   # samples 0..2 were stepped, 3 was not
+
+
+def test_guard_table_follows_the_event_table():
+    for phase, events in EVENTS.items():
+        row = GUARD_TABLE[phase]
+        assert list(row[:len(events)]) == [gid for _, gid, _ in events]
+        assert (row[len(events):] == -1).all()
+    assert set(EVENTS) == set(Phase)
+
+
+def test_kernel_is_compiled_and_plain_python_gives_the_same_shift():
+    assert jit.COMPILED
+    code = ('import json; from synchro_ros.io.config import load_preset; '
+            'from synchro_ros.model import simulate, StepProfile; '
+            "pr = load_preset('passenger_car'); "
+            'r = simulate(pr.params, StepProfile(70.0), pr.initial, 0.05).report; '
+            'print(json.dumps(r))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=600, env=dict(os.environ, NUMBA_DISABLE_JIT='1'))
+    assert out.returncode == 0, out.stderr
+    python = json.loads(out.stdout)
+    compiled = simulate(CAR.params, StepProfile(70.0), CAR.initial, 0.05).report
+    assert python.keys() == compiled.keys()
+    for key, value in compiled.items():
+        if isinstance(value, float):
+            assert python[key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
+        else:
+            assert python[key] == value, key
