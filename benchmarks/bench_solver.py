@@ -103,7 +103,7 @@ def model_sync_time_sampled(sync: Synchronizer) -> float:
     knob, velocity = np.full(n, KNOB_N), np.zeros(n)
     t_start, k = sync.t, 0
     while sync.phase == Phase.SYNCHRONIZATION:
-        k = sync.advance_samples(1e-3, knob, velocity, k, n, out)
+        k = sync.advance_samples(1e-3, knob, velocity, k, n, out, stop_at_events=True)
     return sync.tracker.phase_start['ring_unblocking'] - t_start
 
 

@@ -194,27 +194,31 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W, S):
 
 
 @kernel
-def advance_samples(y, t, dt, k, n, knob, velocity, h_smooth, h_contact, table, P, MU, M, W,
-                    S, T_out, PH_out, Y_out, F_out):
+def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_contact, table, P,
+                    MU, M, W, S, T_out, PH_out, Y_out, F_out):
     """
     Step samples ``k`` .. ``n - 1``: each ``dt`` long under ``knob[k]``/``velocity[k]``.
 
     After sample ``k`` its end time, phase, state and forces go to row ``k + 1`` of
     ``T_out``, ``PH_out``, ``Y_out``, ``F_out``.  Each sample is exactly one
     ``advance`` to ``t + dt`` (what ``Synchronizer.advance`` does), so the results are
-    those of stepping sample by sample.
+    those of stepping sample by sample.  ``resume_end`` >= 0 first finishes sample
+    ``k``, interrupted by an event, up to that end time.
 
     :return: (code, event index, time reached, sample reached, end of that sample,
         substeps) where the code is ``REACHED`` when all samples are done,
         ``BAD_COMMAND`` for a non-finite command at sample ``k`` (not stepped), else
-        the event that stopped sample ``k`` (the caller handles it and finishes it)
+        the event that stopped sample ``k`` (the caller handles it and resumes)
     """
     substeps = 0
     while k < n:
-        if not (math.isfinite(knob[k]) and math.isfinite(velocity[k])):
+        if resume_end >= 0.0:
+            t_end, resume_end = resume_end, -1.0
+        elif not (math.isfinite(knob[k]) and math.isfinite(velocity[k])):
             return BAD_COMMAND, -1, t, k, t, substeps
-        M[M_KNOB], M[M_VCMD] = knob[k], velocity[k]
-        t_end = t + dt
+        else:
+            M[M_KNOB], M[M_VCMD] = knob[k], velocity[k]
+            t_end = t + dt
         code, index, t, taken = advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W,
                                         S)
         substeps += taken

@@ -209,13 +209,16 @@ class Synchronizer(Transitions):
         self._finish(self.t + dt_s)
 
     def advance_samples(self, dt_s: float, knob_force_n: np.ndarray,
-                        sleeve_velocity_m_s: np.ndarray, k: int, n: int, out: tuple) -> int:
+                        sleeve_velocity_m_s: np.ndarray, k: int, n: int, out: tuple,
+                        stop_at_events: bool = False) -> int:
         """
         Do ``advance(dt_s, knob_force_n[i], sleeve_velocity_m_s[i])`` for i = k .. n-1.
 
         Each sample's end time, phase, state and forces go to row i + 1 of ``out`` =
-        (times, phases, states, forces) arrays.  Stops early after a sample with a
-        transition (``events`` and ``report`` then hold that sample's) or a failure.
+        (times, phases, states, forces) arrays.  Stops early after a sample in which a
+        shift report came (``report``), the model failed or, with ``stop_at_events``,
+        any transition happened; ``events`` holds the transitions of the samples
+        stepped.
 
         :return: the next sample to step
         :raises ConfigError: for a non-finite command
@@ -225,24 +228,31 @@ class Synchronizer(Transitions):
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise ConfigError(f'dt_s = {dt_s!r} must be a positive finite number')
         self.events, self.report = [], None
-        code, index, t, k, t_end, taken = stepper.advance_samples(
-            self.y, self.t, dt_s, k, n, knob_force_n, sleeve_velocity_m_s, self.h_smooth,
-            self.h_contact, GUARD_TABLE, self.P, self.MU, self.M, self.W, self.S, *out)
-        self.t = t
-        self.substeps += taken
-        if code == stepper.REACHED:
-            return k
-        if code == stepper.BAD_COMMAND:
-            raise ConfigError(f'command at sample {k} = ({knob_force_n[k]!r}, '
-                              f'{sleeve_velocity_m_s[k]!r}) is not finite')
-        self._finish(t_end, (code, index))
-        stepper.record(k + 1, self.t, self.y, self.M, self.W, *out)
-        return k + 1
+        resume, cascade = -1.0, 0
+        while True:
+            code, index, t, k, t_end, taken = stepper.advance_samples(
+                self.y, self.t, resume, dt_s, k, n, knob_force_n, sleeve_velocity_m_s,
+                self.h_smooth, self.h_contact, GUARD_TABLE, self.P, self.MU, self.M, self.W,
+                self.S, *out)
+            self.t = t
+            self.substeps += taken
+            if code == stepper.REACHED:
+                return k
+            if code == stepper.BAD_COMMAND:
+                raise ConfigError(f'command at sample {k} = ({knob_force_n[k]!r}, '
+                                  f'{sleeve_velocity_m_s[k]!r}) is not finite')
+            cascade = cascade + 1 if code == stepper.INSTANT else 0
+            self._on_event(code, index, cascade)
+            if self.status != 'running' or self.report is not None or stop_at_events:
+                self._finish(t_end)     # the rest of this sample, as advance() does
+                stepper.record(k + 1, self.t, self.y, self.M, self.W, *out)
+                return k + 1
+            resume = t_end
 
-    def _finish(self, t_end: float, stop: Optional[tuple] = None) -> None:
-        """Step to ``t_end`` (handling ``stop`` first); leave W evaluated at the end."""
+    def _finish(self, t_end: float) -> None:
+        """Step to ``t_end``; leave W evaluated at the end."""
         try:
-            current = self._run_to(t_end, stop)
+            current = self._run_to(t_end)
         except (ValueError, OverflowError, ZeroDivisionError) as err:
             self._fail(f'numerical error at t = {self.t:.6f} s: {err}')
             current = False
@@ -288,40 +298,38 @@ class Synchronizer(Transitions):
         return 0.5 * self.p.gear.contact_stiffness_n_per_m * pen * pen if pen > 0.0 else 0.0
 
     # ---------------------------------------------------------------- stepping
-    def _run_to(self, t_end: float, stop: Optional[tuple] = None) -> bool:
+    def _run_to(self, t_end: float) -> bool:
         """
         Run the compiled stepper to ``t_end``, calling the handler of each event.
 
-        :param stop: (code, index) the stepper already stopped with at ``self.t``
         :return: True if it stopped at ``t_end`` with ``W`` evaluated there
         """
         cascade = 0
-        while stop is not None or (t_end - self.t > 1e-12 and self.status == 'running'):
-            if stop is None:
-                code, index, t, substeps = stepper.advance(
-                    self.y, self.t, t_end, self.h_smooth, self.h_contact, GUARD_TABLE,
-                    self.P, self.MU, self.M, self.W, self.S)
-                self.t = t
-                self.substeps += substeps
-            else:
-                (code, index), stop = stop, None
-            if code == stepper.NONFINITE:
-                self._fail(f'non-finite state at t = {self.t:.6f} s in phase '
-                           f'{self.phase.public_name}')
-                return False
+        while t_end - self.t > 1e-12 and self.status == 'running':
+            code, index, t, substeps = stepper.advance(
+                self.y, self.t, t_end, self.h_smooth, self.h_contact, GUARD_TABLE, self.P,
+                self.MU, self.M, self.W, self.S)
+            self.t = t
+            self.substeps += substeps
             if code == stepper.REACHED:
                 return True
             cascade = cascade + 1 if code == stepper.INSTANT else 0
-            if cascade > MAX_CASCADE:
-                self._fail('transition cascade did not settle in phase '
-                           f'{self.phase.public_name}')
-                return False
+            self._on_event(code, index, cascade)
+        return False
+
+    def _on_event(self, code: int, index: int, cascade: int) -> None:
+        """Run the handler of the event the stepper stopped at (or fail)."""
+        if code == stepper.NONFINITE:
+            self._fail(f'non-finite state at t = {self.t:.6f} s in phase '
+                       f'{self._phase.public_name}')
+        elif cascade > MAX_CASCADE:
+            self._fail(f'transition cascade did not settle in phase {self._phase.public_name}')
+        else:
+            # The handler changes modes or state; the stepper evaluates there again.
             EVENTS[self._phase][index][2](self)
-            self._eval(self.y)
             if not np.isfinite(self.y).all():
                 self._fail(f'non-finite state at t = {self.t:.6f} s in phase '
-                           f'{self.phase.public_name}')
-        return False
+                           f'{self._phase.public_name}')
 
     def _eval(self, y: np.ndarray) -> None:
         rhs(y, self._dy, self.P, self.MU, self.M, self.W)
