@@ -4,7 +4,6 @@ import csv
 import io
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -119,18 +118,13 @@ def test_montecarlo_table_and_csv(tmp_path, capsys):
     assert len(list(csv.DictReader(path.open()))) == 4
 
 
-def test_same_runs_whichever_engine():
+def test_run_many_gives_each_run_its_single_run_report():
     pr = sim.load_preset('passenger_car')
     base = batch_runs.BaseRun(pr.params, pr.initial, pr.knob_force_n)
     specs = batch_runs.montecarlo_specs(base, 3, seed=2)
     loop = [batch_runs.simulate_one(s, batch_runs.RunOptions()) for s in specs]
     assert [r['mesh_angle_rad'] for r in loop] == [s.mesh_angle_rad for s in specs]
-    if batch_runs.batch_engine() is None:
-        pytest.skip('synchro_ros.model.batch not available: run_many loops')
-    fast = batch_runs.run_many(specs)
-    for a, b in zip(loop, fast):
-        assert b['outcome'] == a['outcome']
-        assert b['sync_time_s'] == pytest.approx(a['sync_time_s'], rel=0.02)
+    assert batch_runs.run_many(specs) == loop
 
 
 def test_progress_bar_only_on_a_terminal():
@@ -148,7 +142,6 @@ def test_progress_bar_only_on_a_terminal():
 
 
 def test_ctrl_c_keeps_finished_runs(tmp_path, capsys, monkeypatch):
-    monkeypatch.setenv(batch_runs.ENGINE_ENV, 'loop')
     real = batch_runs.simulate_one
     calls = []
 
@@ -172,8 +165,7 @@ def test_sigint_stops_a_real_run(tmp_path):
     path = tmp_path / 'sig.csv'
     proc = subprocess.Popen([sys.executable, '-m', 'synchro_ros.cli.sim', 'montecarlo',
                              '--runs', '100000', '--csv', str(path)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ, **{batch_runs.ENGINE_ENV: 'loop'}))
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(6.0)    # start-up and 100000 run specs take 1-3 s; the runs take minutes
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
@@ -226,13 +218,3 @@ def test_help_of_the_subcommands():
     assert 'synchro_sim sweep --help' in out.stdout
 
 
-def test_failing_batch_engine_falls_back_to_the_loop(monkeypatch):
-    def broken(*args, **kwargs):
-        raise RuntimeError('engine bug')
-    monkeypatch.setattr(batch_runs, 'batch_engine', lambda: broken)
-    pr = sim.load_preset('passenger_car')
-    specs = batch_runs.montecarlo_specs(
-        batch_runs.BaseRun(pr.params, pr.initial, pr.knob_force_n), 2, seed=4)
-    with pytest.warns(RuntimeWarning, match='engine bug'):
-        reports = batch_runs.run_many(specs)
-    assert reports == [batch_runs.simulate_one(s, batch_runs.RunOptions()) for s in specs]

@@ -120,7 +120,7 @@ def format_summary(summary: Dict[str, Any]) -> str:
 
 
 def _emit(command: str, args: argparse.Namespace, specs: List[batch_runs.RunSpec],
-          reports: List[batch_runs.Report], engine: str) -> None:
+          reports: List[batch_runs.Report]) -> None:
     recs = batch_runs.records(specs[:len(reports)], reports)
     summary = batch_runs.summarize(recs)
     if args.csv:
@@ -129,7 +129,7 @@ def _emit(command: str, args: argparse.Namespace, specs: List[batch_runs.RunSpec
         from synchro_ros.plotting import sweep_plot
         sweep_plot.save(recs, args.param, args.metric or None, args.plot)
     if args.json:
-        print(batch_runs.to_json(recs, summary, engine=engine, requested_runs=len(specs),
+        print(batch_runs.to_json(recs, summary, requested_runs=len(specs),
                                  interrupted=len(reports) < len(specs)))
     elif command == 'sweep':
         print(format_table(recs, args.param))
@@ -151,7 +151,6 @@ def main(command: str, argv: Sequence[str]) -> int:
         print(f'{prog}: interrupted before any run', file=sys.stderr)
         return 130
     bar = batch_runs.ProgressBar(sys.stderr)
-    engine = batch_runs.engine_name(options)
     status = 0
     try:
         try:
@@ -159,7 +158,7 @@ def main(command: str, argv: Sequence[str]) -> int:
         except BatchInterrupted as stop:
             bar.close()
             reports, status = stop.reports, 130
-        _emit(command, args, specs, reports, engine)
+        _emit(command, args, specs, reports)
     except SynchroError as err:
         print(f'{prog}: error: {err}', file=sys.stderr)
         return 2

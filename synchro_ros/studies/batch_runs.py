@@ -1,11 +1,9 @@
 """
 Batches of shifts: run specifications, sweeps, Monte Carlo, summaries, CSV and JSON.
 
-Everything goes through :func:`run_many`, which uses the vectorized engine
-``synchro_ros.model.batch.simulate_batch`` when it is importable and the runs suit it
-(force actuation, step or ramp profile), and otherwise loops over
-:func:`synchro_ros.model.simulate`. Both get concrete mesh angles, drawn here from the
-seed, so a batch gives the same runs whichever engine computes it.
+Everything goes through :func:`run_many`, which runs :func:`synchro_ros.model.simulate`
+(its compiled kernel, about 1 ms per car shift) for each run, with concrete mesh
+angles drawn here from the seed.
 
 No matplotlib here: the module is pure (numpy and the model).
 """
@@ -14,22 +12,19 @@ import csv
 from dataclasses import dataclass, field
 import json
 import math
-import os
 import random
 import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, TextIO
-import warnings
 
 import numpy as np
 
-from synchro_ros.errors import ConfigError, SynchroError
+from synchro_ros.errors import ConfigError
 from synchro_ros.model import (InitialState, make_profile, param_specs, REPORT_KEYS,
                                simulate, SynchroParams, VelocityProfile)
 from synchro_ros.studies.common import csv_cell
 
 RUN_OPTIONS = ('force', 'input_speed', 'output_speed', 'mesh_angle', 'delta_omega')
 STAT_NAMES = ('mean', 'std', 'min', 'max', 'p5', 'p95')
-ENGINE_ENV = 'SYNCHRO_BATCH_ENGINE'   # 'loop' forces the single-run loop
 Report = Optional[Dict[str, Any]]
 Progress = Callable[[int, int], None]
 
@@ -70,27 +65,6 @@ class BatchInterrupted(KeyboardInterrupt):
         self.reports = reports
 
 
-def batch_engine() -> Optional[Callable[..., List[Report]]]:
-    """Return ``simulate_batch`` if it is importable (and not disabled), else None."""
-    if os.environ.get(ENGINE_ENV, '') == 'loop':
-        return None
-    try:
-        from synchro_ros.model.batch import simulate_batch
-    except ImportError:
-        return None
-    return simulate_batch
-
-
-def engine_name(options: RunOptions = RunOptions()) -> str:
-    """Return ``batch`` or ``loop``: the engine :func:`run_many` uses for ``options``."""
-    return 'batch' if _batch_suits(options) else 'loop'
-
-
-def _batch_suits(options: RunOptions) -> bool:
-    return (batch_engine() is not None and options.actuation_mode == 'force'
-            and options.profile in ('step', 'ramp'))
-
-
 def simulate_one(spec: RunSpec, options: RunOptions) -> Report:
     """Simulate one run with the single-run model; return its report or None."""
     if options.actuation_mode == 'velocity':
@@ -108,53 +82,19 @@ def run_many(specs: Sequence[RunSpec], options: RunOptions = RunOptions(),
     """
     Simulate every run; return their reports in order (None: no report in time).
 
-    :param progress: called as ``progress(done, total)`` after each run or chunk
+    :param progress: called as ``progress(done, total)`` after each run
     :raises BatchInterrupted: on Ctrl-C, with the reports of the finished runs
     """
     done: List[Report] = []
     total = len(specs)
-    engine = batch_engine() if _batch_suits(options) else None
-    # Batch chunks: large enough to pay off the vectorized setup, small enough that
-    # progress moves and Ctrl-C keeps most of the work.
-    chunk = 1 if engine is None else min(1024, max(128, math.ceil(total / 10)))
     try:
-        for start in range(0, total, chunk):
-            part = specs[start:start + chunk]
-            reports = None if engine is None else _run_batch(engine, part, options)
-            if reports is None:
-                engine = None
-                for spec in part:
-                    done.append(simulate_one(spec, options))
-            else:
-                done.extend(reports)
+        for spec in specs:
+            done.append(simulate_one(spec, options))
             if progress is not None:
                 progress(len(done), total)
     except KeyboardInterrupt:
         raise BatchInterrupted(done) from None
     return done
-
-
-def _run_batch(engine: Callable[..., List[Report]], part: Sequence[RunSpec],
-               options: RunOptions) -> Optional[List[Report]]:
-    """Run one chunk on the batch engine; None (and a warning) if the engine fails."""
-    try:
-        reports = engine(
-            [s.params for s in part], np.array([s.knob_force_n for s in part]),
-            [s.initial for s in part], np.array([s.mesh_angle_rad for s in part]),
-            profile=options.profile, ramp_rate_n_per_s=options.ramp_rate_n_per_s,
-            duration_s=options.duration_s, sample_s=options.sample_s,
-            settle_s=options.settle_s)
-    except (KeyboardInterrupt, SynchroError):
-        raise
-    except Exception as err:  # noqa: B902 - the loop is the reference: fall back to it
-        warnings.warn(f'batch engine failed ({type(err).__name__}: {err}); '
-                      'continuing with the single-run loop', RuntimeWarning, stacklevel=3)
-        return None
-    if len(reports) != len(part):
-        warnings.warn(f'batch engine returned {len(reports)} reports for {len(part)} runs; '
-                      'continuing with the single-run loop', RuntimeWarning, stacklevel=3)
-        return None
-    return list(reports)
 
 
 # -- building batches -----------------------------------------------------------------
