@@ -216,5 +216,3 @@ def test_help_of_the_subcommands():
     out = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.sim', '--help'],
                          capture_output=True, text=True, timeout=60)
     assert 'synchro_sim sweep --help' in out.stdout
-
-
