@@ -46,9 +46,12 @@ def test_embedded_recording_equals_an_external_raw_recorder(tmp_path):
     theirs = _by_topic(next(external.glob('*.mcap')))
     joints = set(ours['/tb/joint_states'])
     common = joints & set(theirs['/tb/joint_states'])
-    # The external recorder ran the whole time: every message the twin wrote itself is
-    # among the bytes it received (the stamps make each message unique).
-    assert len(joints) > 100 and common == joints
+    # The external recorder ran the whole time: the messages the twin wrote itself are
+    # among the bytes it received (the stamps make each message unique; an encoding
+    # difference would leave none in common). A reader on a loaded machine may miss a
+    # few: reliable with depth 10 lets the writer drop samples a slow reader has not
+    # taken yet.
+    assert len(joints) > 100 and len(common) >= 0.9 * len(joints), (len(common), len(joints))
     assert ours['/tb/shift_report'] == theirs['/tb/shift_report'][-1:]
     assert set(ours['/tb/phase']) <= set(theirs['/tb/phase'])
     summary = read_summary(next(own.glob('*.mcap')))

@@ -8,11 +8,11 @@ plain Python it is written in (same results, much slower).
 from typing import Callable
 
 try:
-    from numba import njit as _njit
+    from numba import config as _config, njit as _njit
 except ImportError:  # pragma: no cover - numba is a declared dependency
-    _njit = None
+    _config = _njit = None
 
-COMPILED = _njit is not None
+COMPILED = _njit is not None and not _config.DISABLE_JIT   # else plain Python
 
 
 def kernel(fn: Callable = None, inline: bool = False) -> Callable:

@@ -21,7 +21,7 @@ import numpy as np
 
 from synchro_ros.model.state import FORCE_NAMES
 
-# name -> value from (params, derived, j_hub_ring)
+# name -> value from (params, derived)
 _PARAMS: Dict[str, Callable[[Any, Any], float]] = {
     'J1': lambda p, d: p.input.inertia_kgm2,
     'C1': lambda p, d: p.input.drag_viscous_nms,

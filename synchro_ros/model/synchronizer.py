@@ -121,7 +121,6 @@ class Synchronizer(Transitions):
         self.delta_omega_sync_start = None
         self.block_position_m = self.p.sleeve.ring_chamfer_position_m
         self.ring_deflection_m = 0.0
-        self.knob_force_n = self.sleeve_velocity_cmd = 0.0
         self.tracker = ShiftTracker()
         self.status, self.message = 'running', ''
         self.events: List[PhaseEvent] = []
@@ -139,10 +138,8 @@ class Synchronizer(Transitions):
     index_sign = _mode(L.M_INDEX_SIGN, float)
     mesh_offset_rad = _mode(L.M_MESH_OFFSET, float)
     knob_force_n = _mode(L.M_KNOB, float)
-    sleeve_velocity_cmd = _mode(L.M_VCMD, float)
     block_position_m = _mode(L.M_BLOCK_POS, float)
     ring_deflection_m = _mode(L.M_RING_DEFL, float)
-    fs = _work(L.W_FS)
     t_cone_required = _work(L.W_CONE_REQUIRED)
     cone_static_capacity = _work(L.W_CONE_STATIC)
 
