@@ -302,7 +302,7 @@ def test_two_namespaced_twins() -> None:
         a, b = probes
         a.push(70.0, 10.0, until=lambda: a.reports)
         b.spin_for(0.2)
-        assert a.phases[-1] == 'engaged'
+        assert a.spin_until(lambda: a.phases[-1] == 'engaged', 5.0)   # phase may come later
         assert b.phases == ['neutral'] and not b.reports
         assert b.joints[-1][2].position[2] == pytest.approx(0.0, abs=1e-4)
         a.spin_until(lambda: len(a.diagnostics) and len(b.diagnostics), 5.0)

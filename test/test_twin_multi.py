@@ -103,7 +103,9 @@ def test_each_twin_publishes_and_shifts_in_its_own_namespace(twins) -> None:
         values = {kv.key: kv.value for kv in report.values}
         assert report.name == f'{ns}/synchro_twin/shift'
         assert values['completed'] == 'true'
-        assert probe.phases[ns][-1] == 'engaged'
+        # phase and shift_report are separate topics: either may arrive first
+        assert probe.spin_until(lambda: probe.phases[ns][-1] == 'engaged', 5.0), \
+            probe.phases[ns][-3:]
         for other in NAMESPACES[k + 1:]:   # not commanded yet: still in neutral
             assert not probe.reports[other] and probe.phases[other] == ['neutral']
     assert proc.poll() is None
