@@ -1,7 +1,8 @@
 """
 Pure synchronizer model: parameters, phases, stepping and offline simulation.
 
-Imports only the standard library and numpy; no rclpy, mcap or yaml.
+Imports only the standard library, numpy and numba (the kernel, see ``jit``); no rclpy,
+mcap or yaml.
 """
 
 from synchro_ros.model.params import param_specs, ParamSpec, SynchroParams

@@ -140,10 +140,11 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
     run = _run_series if hasattr(profile, 'series') else _run_profile
     n, report, events, commands = run(sync, profile, sample_s, n_max, settle_s, out)
     n += 1
+    data, fdata = data[:n].copy(), fdata[:n].copy()   # not the rows of duration_s
     return SimulationResult(
-        times[:n], phases[:n],
-        {name: data[:n, i] for i, name in enumerate(STATE_NAMES)},
-        {name: fdata[:n, i] for i, name in enumerate(FORCE_NAMES)},
+        times[:n].copy(), phases[:n].copy(),
+        {name: data[:, i] for i, name in enumerate(STATE_NAMES)},
+        {name: fdata[:, i] for i, name in enumerate(FORCE_NAMES)},
         events, report, sync.status, sync.message, commands)
 
 

@@ -21,7 +21,7 @@ def _sgn(x: float) -> float:
 
 
 class Transitions:
-    """Mixin of ``Synchronizer``: guards and handlers."""
+    """Mixin of ``Synchronizer``: the event handlers."""
 
     # ---------------------------------------------------------------- handlers
     def _impact(self, joule: float) -> None:
