@@ -8,7 +8,9 @@ import time
 
 from std_srvs.srv import Trigger
 from synchro_ros.io.session_reader import iter_messages, read_summary
-from test_twin_graph import Probe, start_twin, stop_twin
+from test_twin_graph import DISCOVERY_S, Probe, start_twin, stop_twin
+
+TOPICS = ('/tb/joint_states', '/tb/phase', '/tb/shift_report')
 
 
 def _by_topic(path):
@@ -27,10 +29,14 @@ def test_embedded_recording_equals_an_external_raw_recorder(tmp_path):
         probe.wait_ready()
         recorder = subprocess.Popen(
             [sys.executable, '-m', 'synchro_ros.ros.record_node', '-o', str(external),
-             '/tb/joint_states', '/tb/phase', '/tb/shift_report'],
+             *TOPICS],
             env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             start_new_session=True)
-        time.sleep(3.0)                      # the external recorder discovers the topics
+        # The external recorder subscribes once it has discovered the topics: the probe's
+        # own subscription and the recorder's make two on each.
+        assert probe.spin_until(
+            lambda: all(probe.node.count_subscribers(t) >= 2 for t in TOPICS), 2 * DISCOVERY_S)
+        probe.spin_for(1.0)                  # the recorder's subscriptions match the writer
         assert probe.call(Trigger, 'start_recording', Trigger.Request()).success
         probe.push(70.0, 15.0, until=lambda: probe.reports)
         probe.spin_for(0.5)
