@@ -26,6 +26,29 @@ def _padded(data):
     return data + b'\x00' * (-len(data) % 4)
 
 
+def test_fixed_layout_joint_state_encoder_gives_the_same_bytes():
+    import random
+    import numpy as np
+    JointState = STORE.types['sensor_msgs/msg/JointState']
+    Header = STORE.types['std_msgs/msg/Header']
+    Time = STORE.types['builtin_interfaces/msg/Time']
+    rng = random.Random(7)
+    for names, frame in ((list(twin_session.JOINT_NAMES), ''), (['a', 'bb', 'ccc'], 'base'),
+                         (['x'], 'odd'), ([], '')):
+        encoder = cdr.JointStateEncoder(names, frame)
+        for _ in range(20):
+            values = [[rng.uniform(-1e4, 1e4) for _ in names] for _ in range(3)]
+            stamp_ns = rng.randrange(0, 2 ** 40)
+            ours = encoder.encode(stamp_ns, *values)
+            assert ours == cdr.encode_joint_state(stamp_ns, names, *values, frame)
+            sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+            msg = JointState(Header(Time(sec, nanosec), frame), names,
+                             *(np.array(v, dtype=np.float64) for v in values))
+            assert ours == _padded(STORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+    with pytest.raises(ValueError, match='5 entries'):
+        cdr.JointStateEncoder(twin_session.JOINT_NAMES).encode(0, [1.0], [1.0], [1.0])
+
+
 def test_cdr_bytes_are_what_rosbags_serialises():
     JointState = STORE.types['sensor_msgs/msg/JointState']
     Header = STORE.types['std_msgs/msg/Header']

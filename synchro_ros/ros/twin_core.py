@@ -1,15 +1,18 @@
 """
 Hold the arithmetic of ``synchro_twin``, free of rclpy.
 
-Real-time scheduling, command filtering, joint mapping and shift-report formatting.
-The scheduler never integrates a wall-clock interval: it tells the node how many
-whole fixed steps of simulated time are due, given the steady clock.
+Real-time scheduling, the stepping thread, command filtering, joint mapping and
+shift-report formatting. The scheduler never integrates a wall-clock interval: it
+tells the node how many whole fixed steps of simulated time are due, given the steady
+clock.
 """
 
 from collections import deque
 from dataclasses import dataclass
 import math
-from typing import Optional, Tuple
+import threading
+import time
+from typing import Callable, Optional, Tuple
 
 # The message formats are shared with offline sessions and re-simulation (io layer).
 from synchro_ros.io.twin_session import (format_value, joint_arrays, JOINT_NAMES,  # noqa: F401
@@ -83,6 +86,73 @@ class RealTimeScheduler:
             self._steps = -n
         self._steps += n
         return n
+
+
+class StepLoop:
+    """
+    Call ``tick`` once per period of the steady clock, in a thread of its own.
+
+    The deadlines lie on a fixed grid from the start, so the rate does not drift. A
+    tick that ends past the next deadline is followed at once by the next one; when
+    the loop is more than a period behind, it skips the missed deadlines and starts a
+    new grid (the :class:`RealTimeScheduler` in ``tick`` counts the steps they were
+    due). A change of :attr:`period_s` starts a new grid at the next deadline.
+
+    Compared with an rclpy timer, this saves the executor's wake-up per period (the
+    wait-set rebuild and callback dispatch in Python), which at 1 kHz costs most of a
+    core and sets the jitter of the stream.
+
+    :param tick: called with no arguments at every deadline.
+    :param period_s: the period [s].
+    :param on_error: called with the exception if ``tick`` raises; the loop then ends.
+    :param name: the thread's name.
+    """
+
+    def __init__(self, tick: Callable[[], None], period_s: float,
+                 on_error: Callable[[BaseException], None], name: str = 'step_loop') -> None:
+        self.period_s = period_s
+        self._tick = tick
+        self._on_error = on_error
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> None:
+        """Start the thread (once)."""
+        self._thread.start()
+
+    @property
+    def running(self) -> bool:
+        """Return True while the thread runs."""
+        return self._thread.is_alive()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """
+        Stop the loop and wait for a tick under way to end (idempotent).
+
+        :param timeout_s: the longest wait for the thread [s].
+        """
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout_s)
+
+    def _run(self) -> None:
+        stop = self._stop
+        period = self.period_s
+        deadline = time.monotonic()
+        try:
+            while not stop.is_set():
+                if self.period_s != period:
+                    period, deadline = self.period_s, time.monotonic()
+                deadline += period
+                delay = deadline - time.monotonic()
+                if delay > 0.0:
+                    if stop.wait(delay):
+                        return
+                elif delay < -period:
+                    deadline = time.monotonic()
+                self._tick()
+        except Exception as exc:  # noqa: B902 - handed to the owner, who reports it
+            self._on_error(exc)
 
 
 class RateMeter:

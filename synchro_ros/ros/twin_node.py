@@ -1,10 +1,12 @@
 """
 ``synchro_twin``: the synchronizer model stepped in real time on the ROS graph.
 
-A steady-clock timer fires every publish period; each tick advances the model by the
-whole publish periods of simulated time that are due (simulated time target = wall
-time elapsed x ``real_time_factor``), catching up when a tick was late and counting
-overruns. The wall-clock interval itself is never integrated. Topics, QoS, services
+A stepping thread wakes on a steady-clock grid every publish period; each tick
+advances the model by the whole publish periods of simulated time that are due
+(simulated time target = wall time elapsed x ``real_time_factor``), catching up when
+a tick was late and counting overruns. The wall-clock interval itself is never
+integrated. The executor thread serves commands, services, parameters and
+diagnostics; one lock per twin keeps them and the tick apart. Topics, QoS, services
 and parameters: docs/interfaces.md.
 """
 
@@ -14,7 +16,8 @@ import signal
 import sys
 import threading
 import time
-from typing import Any, List, Optional, Sequence
+import traceback
+from typing import Any, Callable, List, Optional, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -49,8 +52,8 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.BEST_EFFORT)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT)
-FAST_TICK_S = 0.001     # real_time_factor 0: timer period ...
-FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick
+FAST_PERIOD_S = 0.005   # real_time_factor 0: tick period ...
+FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick (the rest: executor)
 REPORT_LEVEL = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
                 'ERROR': DiagnosticStatus.ERROR}
 USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--ros-args '
@@ -74,6 +77,10 @@ class TwinNode(Node):
 
     def __init__(self, node_name: str = 'synchro_twin', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        # The tick runs in its own thread; every executor callback that touches the
+        # twin's state takes this lock too (see locked()).
+        self.lock = threading.RLock()
+        self.failure: Optional[BaseException] = None
         self.values = declare_all(self)
         preset = self.values.pop('_preset')
         self.params_file = self.values.pop('_params_file')
@@ -94,11 +101,13 @@ class TwinNode(Node):
         self.meter = core.RateMeter(1.0)
         self._last_dropped = 0
         self._make_endpoints()
-        self._timer = None
+        self._loop = core.StepLoop(self._on_tick, FAST_PERIOD_S, self._on_loop_error,
+                                   name=f'step {self.get_fully_qualified_name()}')
         self._schedule()
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=self.steady)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self._diag_timer = self.create_timer(1.0, self.locked(self._publish_diagnostics),
+                                             clock=self.steady)
+        self.add_on_set_parameters_callback(self.locked(self._on_set_parameters))
+        self.add_post_set_parameters_callback(self.locked(self._after_set_parameters))
         # log_time is the ROS time of reception: simulation time when the twin is the
         # clock, the node's clock otherwise.
         self.recording = TwinRecording(
@@ -110,6 +119,24 @@ class TwinNode(Node):
             + (f', params file {self.params_file}' if self.params_file else ''))
         if self.values['recording.enabled']:
             self.recording.start()
+        # Load (or compile, the first time) the model's kernel before the first tick, so
+        # the first ticks are not late.
+        warm_up()
+        self._loop.start()
+
+    def locked(self, callback: Callable) -> Callable:
+        """
+        Return ``callback`` wrapped to run under the twin's lock (executor callbacks).
+
+        :param callback: a subscription, service, timer or parameter callback.
+        :return: the wrapped callback.
+        """
+        lock = self.lock
+
+        def run(*args: Any) -> Any:
+            with lock:
+                return callback(*args)
+        return run
 
     # -- construction ----------------------------------------------------------
     def _new_model(self) -> Synchronizer:
@@ -137,12 +164,12 @@ class TwinNode(Node):
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS,
                                                event_callbacks=quiet) \
             if self.values['clock.publish'] else None
-        self.create_subscription(Float64, 'shift_force', self._on_force, COMMAND_QOS,
-                                 event_callbacks=quiet_sub)
-        self.create_subscription(Float64, 'sleeve_velocity', self._on_velocity, COMMAND_QOS,
-                                 event_callbacks=quiet_sub)
-        self.create_service(Trigger, '~/reset', self._on_reset)
-        self.create_service(SetBool, '~/pause', self._on_pause)
+        self.create_subscription(Float64, 'shift_force', self.locked(self._on_force),
+                                 COMMAND_QOS, event_callbacks=quiet_sub)
+        self.create_subscription(Float64, 'sleeve_velocity', self.locked(self._on_velocity),
+                                 COMMAND_QOS, event_callbacks=quiet_sub)
+        self.create_service(Trigger, '~/reset', self.locked(self._on_reset))
+        self.create_service(SetBool, '~/pause', self.locked(self._on_pause))
         self.joint_msg = JointState(name=list(core.JOINT_NAMES))
 
     def _apply_command_limits(self) -> None:
@@ -151,17 +178,14 @@ class TwinNode(Node):
         self.commands.timeout_s = self.values['command_timeout_s']
 
     def _schedule(self) -> None:
-        """(Re)create the stepping timer and scheduler from the current rates."""
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
+        """Set the stepping period and (re)create the scheduler from the current rates."""
         period = 1.0 / self.values['publish_rate_hz']
         self.substeps = max(1, math.ceil(period / self.values['physics.max_step_s'] - 1e-9))
         self.period_ns = round(period * 1e9)
         rtf = self.values['real_time_factor']
         self.scheduler = core.RealTimeScheduler(period, rtf) if rtf > 0 else None
         self.meter.reset()
-        self._timer = self.create_timer(period if rtf > 0 else FAST_TICK_S, self._on_tick,
-                                        clock=self.steady)
+        self._loop.period_s = period if rtf > 0 else FAST_PERIOD_S
 
     # -- commands ---------------------------------------------------------------
     @staticmethod
@@ -189,6 +213,15 @@ class TwinNode(Node):
 
     # -- stepping ---------------------------------------------------------------
     def _on_tick(self) -> None:
+        with self.lock:
+            self._tick()
+
+    def _on_loop_error(self, exc: BaseException) -> None:
+        self.failure = exc
+        self.get_logger().fatal('stepping stopped by an error:\n' +
+                                ''.join(traceback.format_exception(exc)).rstrip())
+
+    def _tick(self) -> None:
         now = self._now_s()
         if self.paused or self.sync.status != 'running':
             self._publish_clock()
@@ -384,8 +417,15 @@ class TwinNode(Node):
         self.pub_diag.publish(array)
 
     def close(self) -> None:
-        """Stop recording (finish the file); call before destroying the node."""
-        self.recording.stop()
+        """Stop stepping and recording (finish the file); call before destroying the node."""
+        self._loop.stop()
+        with self.lock:
+            self.recording.stop()
+
+    def destroy_node(self) -> None:
+        """Stop stepping, then destroy the node (a recording is finished by close())."""
+        self._loop.stop()
+        super().destroy_node()
 
 
 def _parse_namespaces(extra: List[str]) -> Optional[List[str]]:
@@ -411,9 +451,6 @@ def _parse_namespaces(extra: List[str]) -> Optional[List[str]]:
 
 
 def _settle_gc() -> None:
-    # Load (or compile, the first time) the model's kernel before the timer runs, so the
-    # first ticks are not late.
-    warm_up()
     # After setup (rclpy, numpy, scipy, the model) the heap holds some 10^5 long-lived
     # objects; a full collection walks them all and shows as a multi-millisecond pause
     # in the 1 kHz stream. Freeze them out of the collector and collect the young
@@ -460,9 +497,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     _settle_gc()
     try:
         # No timeout: with one, rclpy builds and destroys a timeout Timer on every
-        # wake-up (1000 a second at 1 kHz). The stepping timer (and the 1 Hz
-        # diagnostics timer) wakes the loop, so a signal is seen within a second.
-        while not stop.is_set():
+        # wake-up. The 1 Hz diagnostics timer wakes the loop, so a signal or a failed
+        # stepping thread is seen within a second.
+        while not stop.is_set() and not any(node.failure for node in nodes):
             executor.spin_once()
     finally:
         for node in nodes:
@@ -471,7 +508,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if any(node.failure for node in nodes) else 0
 
 
 if __name__ == '__main__':

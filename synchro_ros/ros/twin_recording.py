@@ -23,13 +23,15 @@ from synchro_ros.ros.record_node import SessionRecorder
 # Offered QoS of the twin's publishers, as Jazzy writes it into the channel metadata.
 _STREAM_QOS = to_yaml([QosProfile(depth=10)])
 _LATCHED_QOS = to_yaml([QosProfile(depth=1, durability='transient_local')])
+_JOINTS = cdr.JointStateEncoder(twin_session.JOINT_NAMES)
 
 
 class TwinRecording:
     """
     Record the twin's session into ``recording.directory``.
 
-    :param node: the twin node (``values``, ``model_params``, ``initial``, ``sync``).
+    :param node: the twin node (``values``, ``model_params``, ``initial``, ``sync``,
+        ``locked`` for its service callbacks).
     :param sim_time_ns: source of the log time: the twin's simulation time [ns].
     """
 
@@ -40,8 +42,8 @@ class TwinRecording:
         self._run: Optional[tuple] = None   # (dt, knob, velocity), next step's start time
         self._own: dict = {}                # own topic kind -> absolute topic recorded
         self._error = ''
-        node.create_service(Trigger, '~/start_recording', self._on_start)
-        node.create_service(Trigger, '~/stop_recording', self._on_stop)
+        node.create_service(Trigger, '~/start_recording', node.locked(self._on_start))
+        node.create_service(Trigger, '~/stop_recording', node.locked(self._on_stop))
 
     @property
     def state(self) -> str:
@@ -153,8 +155,7 @@ class TwinRecording:
         """Write the twin's joint_states message as it publishes it."""
         topic = self._own.get('joint_states')
         if topic and self.active:
-            self._write(topic, cdr.encode_joint_state(stamp_ns, twin_session.JOINT_NAMES,
-                                                      position, velocity, effort))
+            self._write(topic, _JOINTS.encode(stamp_ns, position, velocity, effort))
 
     def note_phase(self, name: str) -> None:
         """Write the twin's phase message as it publishes it."""
