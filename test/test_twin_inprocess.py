@@ -52,6 +52,42 @@ def test_scheduler_follows_the_real_time_factor(factor: float) -> None:
     assert steps * 0.002 == pytest.approx(2.0 * factor, abs=0.002)
 
 
+def test_step_loop_ticks_on_its_period_changes_it_and_stops() -> None:
+    ticks, errors = [], []
+    loop = core.StepLoop(lambda: ticks.append(time.monotonic()), 0.01, errors.append)
+    loop.start()
+    time.sleep(0.5)
+    fast = len(ticks)
+    loop.period_s = 0.05                    # a new grid from the next deadline
+    time.sleep(0.5)
+    loop.stop()
+    assert not loop.running and not errors
+    n = len(ticks)
+    time.sleep(0.1)
+    assert len(ticks) == n                  # nothing ticks after stop()
+    # 50 deadlines in the first 0.5 s, 10 in the second (the loop never bursts to make
+    # up a late tick: loose bounds for a loaded machine).
+    assert 25 <= fast <= 55, fast
+    slow = sum(1 for t in ticks if t > ticks[fast - 1] + 0.06)
+    assert 4 <= slow <= 11, slow
+
+
+def test_step_loop_hands_a_failing_tick_to_its_owner_and_ends() -> None:
+    errors = []
+
+    def tick() -> None:
+        raise RuntimeError('model exploded')
+
+    loop = core.StepLoop(tick, 0.001, errors.append)
+    loop.start()
+    deadline = time.monotonic() + 5.0
+    while loop.running and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not loop.running
+    assert len(errors) == 1 and 'model exploded' in str(errors[0])
+    loop.stop()                             # idempotent after the end
+
+
 def test_rate_meter() -> None:
     m = core.RateMeter(1.0)
     assert math.isnan(m.factor())
@@ -258,6 +294,31 @@ def test_report_status_has_every_key(ctx) -> None:
         assert set(REPORT_KEYS) <= set(keys)
         assert status.level == status.OK and status.name == '/synchro_twin/shift'
         assert {kv.key: kv.value for kv in status.values}['outcome'] == 'engaged'
+    finally:
+        node.destroy_node()
+
+
+def test_the_tick_runs_in_its_own_thread_and_a_failure_stops_it(ctx) -> None:
+    node = make_twin(ctx, publish_rate_hz=1000.0)
+    try:
+        # No executor spins: the stepping thread alone advances the model.
+        deadline = time.monotonic() + 10.0
+        while node.sim_ns < 200_000_000 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert node.sim_ns >= 200_000_000 and node.failure is None
+
+        def broken(*args):
+            raise FloatingPointError('injected')
+
+        with node.lock:
+            node.sync.step = broken
+        deadline = time.monotonic() + 5.0
+        while node.failure is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert isinstance(node.failure, FloatingPointError)
+        stalled = node.sim_ns
+        time.sleep(0.1)
+        assert node.sim_ns == stalled
     finally:
         node.destroy_node()
 

@@ -75,12 +75,11 @@ def _write_samples(writer: SessionWriter, result: SimulationResult) -> None:
     names = list(result.states)
     phase_times: List[float] = [e.time_s for e in result.events]
     last_phase = None
-    joints = cdr.JointStateEncoder(twin_session.JOINT_NAMES)
     for i, t in enumerate(result.time_s):
         state = [result.states[n][i] for n in names]
         forces = {k: result.forces[k][i] for k in FORCE_NAMES}
-        pos, vel, eff = twin_session.joint_arrays(state, forces)
-        writer.add_message('/joint_states', joints.encode(_ns(t), pos, vel, eff), _ns(t))
+        writer.add_message('/joint_states', twin_session.encode_joints(_ns(t), state, forces),
+                           _ns(t))
         phase = PHASE_NAMES[result.phase[i]]
         if phase != last_phase:
             writer.add_message('/phase', cdr.encode_string(phase), _ns(t))

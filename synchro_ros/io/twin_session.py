@@ -69,6 +69,23 @@ def joint_arrays(state: Sequence[float], forces: Mapping[str, float]
     return position, velocity, effort
 
 
+_JOINT_STATE = cdr.JointStateEncoder(JOINT_NAMES)
+
+
+def encode_joints(stamp_ns: int, state: Sequence[float], forces: Mapping[str, float]) -> bytes:
+    """
+    Return the twin's joint_states message for a model state, as exact CDR.
+
+    The twin publishes these bytes as they are and records the same bytes.
+
+    :param stamp_ns: header stamp [ns].
+    :param state: the model state (STATE_NAMES order).
+    :param forces: the model forces (FORCE_NAMES keys).
+    :return: sensor_msgs/msg/JointState (see :func:`joint_arrays`).
+    """
+    return _JOINT_STATE.encode(stamp_ns, *joint_arrays(state, forces))
+
+
 def encode_config(params: SynchroParams, initial: InitialState,
                   mesh_angle_rad: Optional[float], seed: int, actuation_mode: str,
                   time_offset_s: float) -> bytes:

@@ -15,9 +15,10 @@ import time
 from typing import Callable, Optional, Tuple
 
 # The message formats are shared with offline sessions and re-simulation (io layer).
-from synchro_ros.io.twin_session import (format_value, joint_arrays, JOINT_NAMES,  # noqa: F401
-                                         parse_report, parse_value, report_items,
-                                         REPORT_LEVELS, report_summary)
+from synchro_ros.io.twin_session import (encode_joints, format_value,  # noqa: F401
+                                         joint_arrays, JOINT_NAMES, parse_report,
+                                         parse_value, report_items, REPORT_LEVELS,
+                                         report_summary)
 
 
 class RealTimeScheduler:

@@ -82,6 +82,7 @@ class TwinNode(Node):
         self.lock = threading.RLock()
         self.failure: Optional[BaseException] = None
         self.values = declare_all(self)
+        self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
         preset = self.values.pop('_preset')
         self.params_file = self.values.pop('_params_file')
         self.model_params, self.initial = tp.build_model(self.values)
@@ -170,7 +171,6 @@ class TwinNode(Node):
                                  COMMAND_QOS, event_callbacks=quiet_sub)
         self.create_service(Trigger, '~/reset', self.locked(self._on_reset))
         self.create_service(SetBool, '~/pause', self.locked(self._on_pause))
-        self.joint_msg = JointState(name=list(core.JOINT_NAMES))
 
     def _apply_command_limits(self) -> None:
         self.commands.max_knob_force_n = self.values['command.max_knob_force_n']
@@ -194,10 +194,10 @@ class TwinNode(Node):
         return time.monotonic()
 
     def _ros_now_ns(self) -> int:
-        # The node's ROS time, called for every recorded message: without /clock it is
-        # the system clock, read without building a Time object (1000s of calls a second).
-        clock = self.get_clock()
-        return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
+        # The node's ROS time, called for every recorded message: without use_sim_time it
+        # is the system clock, read without building a Time object (1000s of calls a
+        # second).
+        return self.get_clock().now().nanoseconds if self._use_sim_time else time.time_ns()
 
     def _on_force(self, msg: Float64) -> None:
         self._offer('force', msg.data)
@@ -268,13 +268,12 @@ class TwinNode(Node):
                 self.get_logger().error(f'model failed: {result.message}; call ~/reset')
                 break
         self.sim_ns += self.period_ns
-        msg = self.joint_msg
-        stamp = msg.header.stamp
-        stamp.sec, stamp.nanosec = divmod(self.sim_ns, 1_000_000_000)
-        msg.position, msg.velocity, msg.effort = core.joint_arrays(result.state, result.forces)
-        self.pub_joints.publish(msg)
+        # Published as exact CDR bytes (io.cdr): 2-3 us to encode, against some 50 us for
+        # rclpy's conversion of a JointState; the session records the same bytes.
+        data = core.encode_joints(self.sim_ns, result.state, result.forces)
+        self.pub_joints.publish(data)
         if recording:
-            self.recording.note_joints(self.sim_ns, msg.position, msg.velocity, msg.effort)
+            self.recording.note_joints(data)
 
     def _publish_clock(self) -> None:
         if self.pub_clock is not None:
@@ -362,6 +361,8 @@ class TwinNode(Node):
     def _after_set_parameters(self, params: List[rclpy.parameter.Parameter]) -> None:
         names = set()
         for p in params:
+            if p.name == 'use_sim_time':
+                self._use_sim_time = bool(p.value)
             if p.name in self.values:
                 self.values[p.name] = p.value
                 names.add(p.name)

@@ -23,7 +23,6 @@ from synchro_ros.ros.record_node import SessionRecorder
 # Offered QoS of the twin's publishers, as Jazzy writes it into the channel metadata.
 _STREAM_QOS = to_yaml([QosProfile(depth=10)])
 _LATCHED_QOS = to_yaml([QosProfile(depth=1, durability='transient_local')])
-_JOINTS = cdr.JointStateEncoder(twin_session.JOINT_NAMES)
 
 
 class TwinRecording:
@@ -150,12 +149,11 @@ class TwinRecording:
         return {'joint_states': resolve('joint_states'), 'phase': resolve('phase'),
                 'shift_report': resolve('shift_report')}
 
-    def note_joints(self, stamp_ns: int, position: list, velocity: list,
-                    effort: list) -> None:
-        """Write the twin's joint_states message as it publishes it."""
+    def note_joints(self, data: bytes) -> None:
+        """Write the twin's joint_states message: the CDR bytes it published."""
         topic = self._own.get('joint_states')
-        if topic and self.active:
-            self._write(topic, _JOINTS.encode(stamp_ns, position, velocity, effort))
+        if topic:
+            self._write(topic, data)
 
     def note_phase(self, name: str) -> None:
         """Write the twin's phase message as it publishes it."""
