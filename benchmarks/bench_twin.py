@@ -7,17 +7,18 @@ Prints, measured side by side in one run:
   stamp span / wall span at the probe);
 - p50/p99 joint_states inter-arrival interval at 500 Hz and 1 kHz at the probe, and at
   1 kHz the publish interval seen by the twin itself (a publish-time log);
-- CPU share of one core of the twin at 1 kHz and of a bare rclpy node publishing the
-  same 5-joint JointState at 1 kHz from a steady timer (and their ratio);
-- CPU of the twin at 1 kHz with ``recording.enabled:=true`` (a temporary directory)
-  against the twin without;
+- CPU share of one core of the twin at 1 kHz against two bare rclpy nodes publishing
+  the same 5-joint JointState at 1 kHz: one from an rclpy steady timer (the plain
+  rclpy way), one from the twin's own stepping thread (``twin_core.StepLoop``), and
+  the twin with ``recording.enabled:=true`` (a temporary directory) against the twin
+  without; these four runs are interleaved ``--rounds`` times and averaged;
 - command-to-effect latency from another process: publish a knob force, wait for the
   first joint_states whose sleeve effort shows it (rigid linkage), p50/p99;
 - the real-time factor while another process floods ``shift_force``.
 
 Run: ``AMENT_PREFIX_PATH=.venv ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=85
 .venv/bin/python benchmarks/bench_twin.py [--rtf-duration 30] [--duration-1k 60]
-[--window 10]``. The machine load is printed with the figures.
+[--window 10] [--rounds 2]``. The machine load is printed with the figures.
 """
 
 import argparse
@@ -215,8 +216,13 @@ def measure_burst(window_s: float, force_n: float = 5.0) -> Dict[str, float]:
             'rtf': (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])}
 
 
-def bare_publisher(rate_hz: float) -> int:
-    """Publish a 5-joint JointState at ``rate_hz`` from a steady timer (the baseline)."""
+def bare_publisher(rate_hz: float, loop: str) -> int:
+    """
+    Publish a 5-joint JointState at ``rate_hz`` (the baseline).
+
+    ``loop`` ``timer``: from an rclpy steady timer (the plain rclpy way); ``thread``:
+    from the twin's own stepping thread (``twin_core.StepLoop``), the executor idle.
+    """
     rclpy.init()
     node = rclpy.create_node('bare_publisher')
     pub = node.create_publisher(JointState, '/bench_bare/joint_states', 10)
@@ -231,14 +237,22 @@ def bare_publisher(rate_hz: float) -> int:
         msg.effort = [0.0, 0.0, 0.0, 0.0, 0.0]
         pub.publish(msg)
 
-    node.create_timer(1.0 / rate_hz, tick, clock=steady)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    stepper = None
+    if loop == 'timer':
+        node.create_timer(1.0 / rate_hz, tick, clock=steady)
+    else:
+        from synchro_ros.ros.twin_core import StepLoop
+        stepper = StepLoop(tick, 1.0 / rate_hz, print)
+        stepper.start()
     try:
         executor.spin()
     except KeyboardInterrupt:
         pass
     finally:
+        if stepper is not None:
+            stepper.stop()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
@@ -271,6 +285,37 @@ def instrumented_twin(stats_path: str, ros_args: List[str]) -> int:
     return code
 
 
+def compare_cpu(window_s: float, rounds: int) -> Dict[str, Dict[str, float]]:
+    """
+    Measure the CPU of the twin, the twin recording and two bare publishers at 1 kHz.
+
+    The four runs are interleaved, ``rounds`` times, so that a change in the machine's
+    speed over the minutes of the benchmark hits all of them alike; the figures of a
+    run are averaged over the rounds.
+    """
+    me = [sys.executable, os.path.abspath(__file__)]
+    runs: Dict[str, List[Dict[str, float]]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        cases = {
+            'twin': (twin_cmd('/bench_cpu', 'publish_rate_hz:=1000'), '/bench_cpu'),
+            'twin, recording': (twin_cmd('/bench_rec', 'publish_rate_hz:=1000',
+                                         'recording.enabled:=true',
+                                         f'recording.directory:={tmp}'), '/bench_rec'),
+            'bare, rclpy timer': (me + ['--bare-publisher', '1000', 'timer'], '/bench_bare'),
+            'bare, stepping thread': (me + ['--bare-publisher', '1000', 'thread'],
+                                      '/bench_bare'),
+        }
+        for _ in range(rounds):
+            for name, (cmd, ns) in cases.items():
+                runs.setdefault(name, []).append(
+                    measure_stream(cmd, f'{ns}/joint_states', window_s))
+        size = sum(os.path.getsize(os.path.join(tmp, f)) for f in os.listdir(tmp))
+    out = {name: {k: statistics.fmean(r[k] for r in rs) for k in rs[0]}
+           for name, rs in runs.items()}
+    out['twin, recording']['mb'] = size / 1e6
+    return out
+
+
 def main() -> int:
     """Run every measurement and print the figures."""
     if sys.argv[1:2] == ['--instrumented-twin']:
@@ -280,10 +325,12 @@ def main() -> int:
     parser.add_argument('--duration-1k', type=float, default=60.0, help='1 kHz run [s]')
     parser.add_argument('--window', type=float, default=10.0)
     parser.add_argument('--latency-samples', type=int, default=200)
-    parser.add_argument('--bare-publisher', type=float, help=argparse.SUPPRESS)
+    parser.add_argument('--rounds', type=int, default=2,
+                        help='interleaved rounds of the CPU comparisons')
+    parser.add_argument('--bare-publisher', nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.bare_publisher:
-        return bare_publisher(args.bare_publisher)
+        return bare_publisher(float(args.bare_publisher[0]), args.bare_publisher[1])
     print(f'synchro_twin benchmark (ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}, '
           f'{os.cpu_count()} CPUs, load {load()})', flush=True)
     r = measure_stream(twin_cmd('/bench500', 'publish_rate_hz:=500'), '/bench500/joint_states',
@@ -307,21 +354,18 @@ def main() -> int:
     print(f'1 kHz publish interval at the twin itself: p50 {inside["p50_ms"]:.3f} ms, p99 '
           f'{inside["p99_ms"]:.3f} ms, max {inside["max_ms"]:.1f} ms (goal p99 <= 2 ms)',
           flush=True)
-    bare = measure_stream([sys.executable, os.path.abspath(__file__), '--bare-publisher',
-                           '1000'], '/bench_bare/joint_states', args.window)
-    print(f'CPU at 1 kHz: twin {100 * twin["cpu"]:.1f} %, bare JointState publisher '
-          f'{100 * bare["cpu"]:.1f} % of a core; ratio {twin["cpu"] / bare["cpu"]:.2f}x '
-          f'(goal <= 1.5x); bare p50 {bare["p50_ms"]:.3f} ms, p99 {bare["p99_ms"]:.3f} ms',
-          flush=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        rec = measure_stream(twin_cmd('/bench_rec', 'publish_rate_hz:=1000',
-                                      'recording.enabled:=true', f'recording.directory:={tmp}'),
-                             '/bench_rec/joint_states', args.window)
-        size = sum(os.path.getsize(os.path.join(tmp, f)) for f in os.listdir(tmp))
+    cpu = compare_cpu(args.window, args.rounds)
+    plain, rec = cpu['twin'], cpu['twin, recording']
+    for name in ('bare, rclpy timer', 'bare, stepping thread'):
+        bare = cpu[name]
+        print(f'CPU at 1 kHz: twin {100 * plain["cpu"]:.1f} %, bare JointState publisher '
+              f'({name[6:]}) {100 * bare["cpu"]:.1f} % of a core; ratio '
+              f'{plain["cpu"] / bare["cpu"]:.2f}x (goal <= 1.5x); bare p50 '
+              f'{bare["p50_ms"]:.3f} ms, p99 {bare["p99_ms"]:.3f} ms', flush=True)
     print(f'CPU at 1 kHz with recording on: {100 * rec["cpu"]:.1f} % of a core, '
-          f'{rec["cpu"] / twin["cpu"] - 1:+.1%} against the twin without (goal <= +30 %); '
-          f'rtf {rec["rtf"]:.4f}, p99 {rec["p99_ms"]:.3f} ms, {size / 1e6:.1f} MB written; '
-          f'load {load()}', flush=True)
+          f'{rec["cpu"] / plain["cpu"] - 1:+.1%} against the twin without (goal <= +30 %), '
+          f'{100 * (rec["cpu"] - plain["cpu"]):+.1f} points; rtf {rec["rtf"]:.4f}, p99 '
+          f'{rec["p99_ms"]:.3f} ms, {rec["mb"]:.1f} MB written; load {load()}', flush=True)
     lat = measure_latency(args.latency_samples, 1000.0)
     print(f'command-to-effect latency at 1 kHz ({lat["n"]} samples): p50 {lat["p50_ms"]:.2f} '
           f'ms, p99 {lat["p99_ms"]:.2f} ms, max {lat["max_ms"]:.1f} ms', flush=True)
