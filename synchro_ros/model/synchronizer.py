@@ -324,7 +324,7 @@ class Synchronizer(Transitions):
         else:
             # The handler changes modes or state; the stepper evaluates there again.
             EVENTS[self._phase][index][2](self)
-            if not np.isfinite(self.y).all():
+            if not all(map(math.isfinite, self.y.tolist())):
                 self._fail(f'non-finite state at t = {self.t:.6f} s in phase '
                            f'{self._phase.public_name}')
 

@@ -52,7 +52,6 @@ class RunOptions:
     ramp_rate_n_per_s: float = 2000.0
     duration_s: float = 2.0
     sample_s: float = 1e-3
-    settle_s: float = 0.02
     actuation_mode: str = 'force'
     sleeve_velocity_m_s: float = 0.1
 
@@ -66,13 +65,17 @@ class BatchInterrupted(KeyboardInterrupt):
 
 
 def simulate_one(spec: RunSpec, options: RunOptions) -> Report:
-    """Simulate one run with the single-run model; return its report or None."""
+    """
+    Simulate one run with the single-run model; return its report or None.
+
+    The run stops at the report (no settling time after it: a batch keeps only reports).
+    """
     if options.actuation_mode == 'velocity':
         profile = VelocityProfile(options.sleeve_velocity_m_s)
     else:
         profile = make_profile(options.profile, spec.knob_force_n, options.ramp_rate_n_per_s)
     result = simulate(spec.params, profile, spec.initial, spec.mesh_angle_rad, 0,
-                      options.duration_s, options.sample_s, options.settle_s,
+                      options.duration_s, options.sample_s, 0.0,
                       actuation_mode=options.actuation_mode)
     return result.report if result.status == 'running' else None
 
