@@ -73,6 +73,26 @@ def _counts(path: Path) -> dict:
     return {t.topic: t.message_count for t in read_summary(path).topics}
 
 
+def _missing(path: Path, total: int) -> dict:
+    """Return the indices (``position[0]``) missing per topic, as ranges (a diagnosis)."""
+    from synchro_ros.io import cdr
+    from synchro_ros.io.session_reader import iter_messages
+    seen: dict = {}
+    for msg in iter_messages(path):
+        seen.setdefault(msg.topic, set()).add(int(cdr.decode_joint_state(msg.data)[2][0]))
+    out = {}
+    for topic, got in seen.items():
+        gone = sorted(set(range(total)) - got)
+        ranges, start = [], None
+        for i, k in enumerate(gone):
+            start = k if start is None else start
+            if i + 1 == len(gone) or gone[i + 1] != k + 1:
+                ranges.append((start, k))
+                start = None
+        out[topic] = ranges
+    return out
+
+
 def _rosbags_count(path: Path) -> int:
     from rosbags.highlevel import AnyReader
     with AnyReader([path]) as reader:
@@ -96,7 +116,7 @@ def test_zero_loss_1khz_three_topics(tmp_path):
     rc, _, err = _finish(rec)
     assert rc == 0, err
     assert published == dict.fromkeys(topics, 10000)
-    assert _counts(path) == published
+    assert _counts(path) == published, _missing(path, 10000)
     assert _rosbags_count(path) == 30000
 
 
