@@ -1,18 +1,19 @@
 """
 Hold the arithmetic of ``synchro_twin``, free of rclpy.
 
-Real-time scheduling, the stepping thread, command filtering, joint mapping and
-shift-report formatting. The scheduler never integrates a wall-clock interval: it
-tells the node how many whole fixed steps of simulated time are due, given the steady
-clock.
+Real-time scheduling, the stepping thread, command filtering, joint mapping,
+shift-report formatting and the process setup of ``main``. The scheduler never
+integrates a wall-clock interval: it tells the node how many whole fixed steps of
+simulated time are due, given the steady clock.
 """
 
 from collections import deque
 from dataclasses import dataclass
+import gc
 import math
 import threading
 import time
-from typing import Callable, Optional, Tuple
+from typing import Callable, List, Optional, Tuple
 
 # The message formats are shared with offline sessions and re-simulation (io layer).
 from synchro_ros.io.twin_session import (encode_joints, format_value,  # noqa: F401
@@ -255,3 +256,36 @@ class CommandFilter:
         """Drop the held command (at reset)."""
         self.knob_force_n = self.sleeve_velocity_m_s = 0.0
         self._force_at = self._velocity_at = None
+
+
+def parse_namespaces(extra: List[str]) -> Optional[List[str]]:
+    """
+    Return the namespaces of ``--namespaces /a,/b`` (None without the option).
+
+    :param extra: the non-ROS arguments.
+    :raises ValueError: for anything else, or a bad or repeated namespace.
+    """
+    if not extra:
+        return None
+    if len(extra) == 2 and extra[0] == '--namespaces':
+        value = extra[1]
+    elif len(extra) == 1 and extra[0].startswith('--namespaces='):
+        value = extra[0].split('=', 1)[1]
+    else:
+        raise ValueError(f'unknown argument(s) {" ".join(extra)} (parameters go after '
+                         '--ros-args: -p NAME:=VALUE)')
+    names = ['/' + n.strip().strip('/') for n in value.split(',') if n.strip()]
+    if not names or any(n == '/' for n in names) or len(set(names)) != len(names):
+        raise ValueError(f'--namespaces {value!r}: give distinct namespaces, e.g. /s1,/s2')
+    return names
+
+
+def settle_gc() -> None:
+    """Freeze the heap built so far out of the collector; collect young objects less often."""
+    # After setup (rclpy, numpy, scipy, the model) the heap holds some 10^5 long-lived
+    # objects; a full collection walks them all and shows as a multi-millisecond pause
+    # in the 1 kHz stream. Freeze them out of the collector and collect the young
+    # generations less often (the tick allocates little that forms cycles).
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(50_000, 50, 100)

@@ -10,7 +10,6 @@ diagnostics; one lock per twin keeps them and the tick apart. Topics, QoS, servi
 and parameters: docs/interfaces.md.
 """
 
-import gc
 import math
 import signal
 import sys
@@ -19,9 +18,7 @@ import time
 import traceback
 from typing import Any, Callable, List, Optional, Sequence
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -39,6 +36,7 @@ from synchro_ros.model import Command, Phase, Synchronizer
 from synchro_ros.model.jit import warm_up
 from synchro_ros.ros import twin_core as core
 from synchro_ros.ros import twin_params as tp
+from synchro_ros.ros.twin_control import stamp, TwinControl
 from synchro_ros.ros.twin_params_ros import declare_all
 from synchro_ros.ros.twin_recording import TwinRecording
 
@@ -63,11 +61,7 @@ USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--ros-args 
          'docs/interfaces.md.')
 
 
-def _stamp(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-class TwinNode(Node):
+class TwinNode(TwinControl, Node):
     """
     The digital-twin node: steps the model, takes commands, publishes what it does.
 
@@ -277,7 +271,7 @@ class TwinNode(Node):
 
     def _publish_clock(self) -> None:
         if self.pub_clock is not None:
-            self.pub_clock.publish(ClockMsg(clock=_stamp(self.sim_ns)))
+            self.pub_clock.publish(ClockMsg(clock=stamp(self.sim_ns)))
 
     def _publish_phase(self, phase: Phase) -> None:
         self.pub_phase.publish(String(data=phase.public_name))
@@ -297,126 +291,6 @@ class TwinNode(Node):
         self.recording.note_report(level, name, summary, fqn, items)
         self.get_logger().info(f'shift {self.shifts}: {summary}')
 
-    # -- services ---------------------------------------------------------------
-    def reset(self) -> str:
-        """
-        Return to neutral with the configured initial speeds and model parameters.
-
-        :return: a one-line description of the new state.
-        :raises ConfigError: if the parameters in force cannot build a model.
-        """
-        self.model_params, self.initial = tp.build_model(self.values)
-        self.sync = self._new_model()
-        self.model_epoch_ns = self.sim_ns
-        self.commands.clear()
-        self.pending_reset = False
-        self.recording.note_config()
-        self._publish_phase(self.sync.phase)
-        return (f'reset to neutral: input {self.initial.input_speed_rad_s:g} rad/s, output '
-                f'{self.initial.output_speed_rad_s:g} rad/s')
-
-    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
-                  ) -> Trigger.Response:
-        try:
-            response.message = self.reset()
-            response.success = True
-            self.get_logger().info(response.message)
-        except SynchroError as err:
-            response.success, response.message = False, str(err)
-        return response
-
-    def _on_pause(self, request: SetBool.Request, response: SetBool.Response
-                  ) -> SetBool.Response:
-        if self.paused and not request.data and self.scheduler is not None:
-            self.scheduler.start(self._now_s())  # no catch-up for the paused time
-        self.paused = bool(request.data)
-        self.meter.reset()
-        response.success = True
-        response.message = f'{"paused" if self.paused else "running"} at simulated ' \
-                           f't = {self.sync.t:.6f} s'
-        return response
-
-    # -- parameters ---------------------------------------------------------------
-    def _on_set_parameters(self, params: List[rclpy.parameter.Parameter]) -> SetParametersResult:
-        candidate = dict(self.values)
-        for p in params:
-            if p.name in tp.NODE_PARAM_BY_NAME:
-                reason = tp.check_node_value(p.name, p.value)
-                if reason:
-                    return SetParametersResult(successful=False, reason=reason)
-            if p.name in candidate:
-                candidate[p.name] = p.value
-        if any(p.name in tp.MODEL_SPECS or p.name.startswith(('initial.', 'mesh_', 'seed',
-                                                              'actuation.'))
-               for p in params):
-            try:
-                model_params, initial = tp.build_model(candidate)
-                mesh = candidate['mesh_angle_rad']
-                Synchronizer(model_params, initial, None if math.isnan(mesh) else mesh,
-                             candidate['seed'], candidate['actuation.mode'])
-            except ConfigError as err:
-                return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=True)
-
-    def _after_set_parameters(self, params: List[rclpy.parameter.Parameter]) -> None:
-        names = set()
-        for p in params:
-            if p.name == 'use_sim_time':
-                self._use_sim_time = bool(p.value)
-            if p.name in self.values:
-                self.values[p.name] = p.value
-                names.add(p.name)
-        if names & {'publish_rate_hz', 'physics.max_step_s', 'real_time_factor'}:
-            self._schedule()
-        if names & {'command_timeout_s', 'command.max_knob_force_n',
-                    'command.max_sleeve_velocity_m_s'}:
-            self._apply_command_limits()
-        reset_names = {n for n in names if n in tp.MODEL_SPECS or
-                       tp.NODE_PARAM_BY_NAME.get(n, tp.NODE_PARAMS[0]).applies == tp.RESET}
-        if reset_names:
-            self.pending_reset = True
-            self.get_logger().info(f'{", ".join(sorted(reset_names))} changed; applies at '
-                                   'the next ~/reset')
-
-    # -- diagnostics ------------------------------------------------------------
-    def _publish_diagnostics(self) -> None:
-        fqn = self.get_fully_qualified_name()
-        rtf = self.meter.factor()
-        target = self.values['real_time_factor']
-        sched = self.scheduler
-        level, message = DiagnosticStatus.OK, self.sync.phase.public_name
-        if self.sync.status != 'running':
-            level, message = DiagnosticStatus.ERROR, f'model failed: {self.sync.message}'
-        elif self.paused:
-            message += ' (paused)'
-        elif target > 0 and math.isfinite(rtf) and abs(rtf / target - 1.0) > 0.05:
-            level, message = DiagnosticStatus.WARN, f'{message}; behind real time ({rtf:.3f})'
-        values = {
-            'phase': self.sync.phase.public_name,
-            'model_time_s': f'{self.sync.t:.6f}',
-            'sim_time_s': f'{self.sim_ns * 1e-9:.6f}',
-            'real_time_factor': f'{target:g}',
-            'real_time_factor_achieved': f'{rtf:.4f}',
-            'step_overruns': str(sched.overruns if sched else 0),
-            'dropped_steps': str(sched.dropped_steps if sched else 0),
-            'commands_received': str(self.commands.received),
-            'commands_rejected': str(self.commands.rejected),
-            'command_timeouts': str(self.commands.timeouts),
-            'knob_force_n': repr(self.commands.knob_force_n),
-            'sleeve_velocity_m_s': repr(self.commands.sleeve_velocity_m_s),
-            'paused': 'true' if self.paused else 'false',
-            'shifts': str(self.shifts),
-            'last_shift': self.last_report_summary,
-            'pending_reset': 'true' if self.pending_reset else 'false',
-            'recording': self.recording.state,
-        }
-        twin = DiagnosticStatus(level=level, name=fqn, message=message, hardware_id=fqn,
-                                values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        recording = self.recording.diagnostic_status(f'{fqn}/recording')
-        array = DiagnosticArray(status=[twin, recording])
-        array.header.stamp = _stamp(self.sim_ns)
-        self.pub_diag.publish(array)
-
     def close(self) -> None:
         """Stop stepping and recording (finish the file); call before destroying the node."""
         self._loop.stop()
@@ -429,38 +303,6 @@ class TwinNode(Node):
         super().destroy_node()
 
 
-def _parse_namespaces(extra: List[str]) -> Optional[List[str]]:
-    """
-    Return the namespaces of ``--namespaces /a,/b`` (None without the option).
-
-    :param extra: the non-ROS arguments.
-    :raises ValueError: for anything else, or a bad or repeated namespace.
-    """
-    if not extra:
-        return None
-    if len(extra) == 2 and extra[0] == '--namespaces':
-        value = extra[1]
-    elif len(extra) == 1 and extra[0].startswith('--namespaces='):
-        value = extra[0].split('=', 1)[1]
-    else:
-        raise ValueError(f'unknown argument(s) {" ".join(extra)} (parameters go after '
-                         '--ros-args: -p NAME:=VALUE)')
-    names = ['/' + n.strip().strip('/') for n in value.split(',') if n.strip()]
-    if not names or any(n == '/' for n in names) or len(set(names)) != len(names):
-        raise ValueError(f'--namespaces {value!r}: give distinct namespaces, e.g. /s1,/s2')
-    return names
-
-
-def _settle_gc() -> None:
-    # After setup (rclpy, numpy, scipy, the model) the heap holds some 10^5 long-lived
-    # objects; a full collection walks them all and shows as a multi-millisecond pause
-    # in the 1 kHz stream. Freeze them out of the collector and collect the young
-    # generations less often (the tick allocates little that forms cycles).
-    gc.collect()
-    gc.freeze()
-    gc.set_threshold(50_000, 50, 100)
-
-
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_twin`` until SIGINT or SIGTERM; exit 2 for an invalid parameter."""
     argv = list(sys.argv if argv is None else ['synchro_twin', *argv])
@@ -469,7 +311,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(USAGE)
         return 0
     try:
-        namespaces = _parse_namespaces(extra)
+        namespaces = core.parse_namespaces(extra)
     except ValueError as err:
         print(f'synchro_twin: {err}', file=sys.stderr)
         return 2
@@ -495,7 +337,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     executor = SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)
-    _settle_gc()
+    core.settle_gc()
     try:
         # No timeout: with one, rclpy builds and destroys a timeout Timer on every
         # wake-up. The 1 Hz diagnostics timer wakes the loop, so a signal or a failed
