@@ -184,7 +184,7 @@ class TwinNode(TwinControl, Node):
     # -- commands ---------------------------------------------------------------
     @staticmethod
     def _now_s() -> float:
-        # CLOCK_MONOTONIC, the clock of the steady timer, without a Time object per call.
+        # CLOCK_MONOTONIC, the clock of the stepping loop, without a Time object per call.
         return time.monotonic()
 
     def _ros_now_ns(self) -> int:
