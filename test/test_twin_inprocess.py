@@ -334,3 +334,32 @@ def test_invalid_start_parameter_exits_2_with_one_line() -> None:
     assert len(lines) == 1, proc.stderr
     assert 'model.cone.half_angle_deg' in lines[0] and '40.0' in lines[0] and '15.0' in lines[0]
     assert 'Traceback' not in proc.stderr
+
+
+_FAULTY_TWIN = """
+import sys
+from synchro_ros.model import synchronizer
+from synchro_ros.ros import twin_node
+step, calls = synchronizer.Synchronizer.step, [0]
+
+
+def faulty(self, *args):
+    calls[0] += 1
+    if calls[0] > 500:                       # 1 s into stepping at 500 Hz
+        raise RuntimeError('injected model fault')
+    return step(self, *args)
+
+
+synchronizer.Synchronizer.step = faulty
+sys.exit(twin_node.main(sys.argv[1:]))
+"""
+
+
+def test_a_failing_stepping_thread_ends_the_process_with_status_1() -> None:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.run([sys.executable, '-c', _FAULTY_TWIN, '--ros-args', '-r',
+                           '__ns:=/faulty'], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert 'stepping stopped by an error' in proc.stderr
+    assert 'RuntimeError: injected model fault' in proc.stderr
