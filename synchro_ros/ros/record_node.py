@@ -16,6 +16,7 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 import rclpy
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -26,6 +27,7 @@ from synchro_ros.io.qos_yaml import DURATION_INFINITE_NS, QosProfile as FileQos,
 from synchro_ros.io.session_writer import COMPRESSIONS, SessionWriter, WriterConfig
 
 SUBSCRIPTION_DEPTH = 1000  # deep queue: a 1 kHz topic survives a ~1 s executor stall
+DRAIN_MAX = 100  # messages taken in one callback beyond the one it was called for
 
 
 def _duration_ns(duration: object) -> int:
@@ -309,7 +311,7 @@ class SessionRecorder:
         now_ns = self._now_ns
         lock = self._lock
 
-        def on_message(data: bytes, info: dict) -> None:
+        def record(data: bytes, info: dict) -> None:
             log_time_ns = now_ns()
             with lock:
                 if self._state != 'recording':
@@ -320,8 +322,27 @@ class SessionRecorder:
                 except SessionFileError as exc:
                     self._fail(exc)
 
-        self._subscriptions[topic] = self._node.create_subscription(
+        def on_message(data: bytes, info: dict) -> None:
+            record(data, info)
+            # rclpy's executor spends some 0.3 ms of Python per message (wait set, one
+            # coroutine each): take what else is queued on this topic now, so that a
+            # recorder short of CPU keeps up with kHz topics instead of overflowing.
+            handle = subscription.handle
+            for _ in range(DRAIN_MAX):
+                if self._state != 'recording':   # stopped or failed (subscriptions gone)
+                    return
+                try:
+                    with handle:
+                        taken = handle.take_message(msg_class, True)
+                except InvalidHandle:
+                    return
+                if taken is None:
+                    return
+                record(*taken)
+
+        subscription = self._node.create_subscription(
             msg_class, topic, on_message, request_qos(offers), raw=True)
+        self._subscriptions[topic] = subscription
 
 
 def _import_message(type_name: str):
