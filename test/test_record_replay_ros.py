@@ -299,6 +299,51 @@ def test_disk_error_stops_recording_not_the_node(tmp_path, monkeypatch):
         rclpy.try_shutdown(context=context)
 
 
+def test_one_callback_takes_the_backlog_of_its_topic(tmp_path):
+    """A recorder behind its topic catches up in a few callbacks, not one per message."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import String
+    from synchro_ros.io.session_reader import iter_messages
+    from synchro_ros.io.session_writer import WriterConfig
+    from synchro_ros.ros.record_node import DRAIN_MAX, SessionRecorder
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(DOMAIN_ID))
+    try:
+        node = rclpy.create_node('backlog', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        pub = node.create_publisher(String, 'backlog', QoSProfile(depth=1000))
+        recorder = SessionRecorder(node, WriterConfig(directory=tmp_path, fsync=False),
+                                   topics=['backlog'])
+        path = recorder.start()
+        deadline = time.monotonic() + 10
+        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)   # discovery subscribes the recorder
+        time.sleep(0.3)
+        for i in range(250):
+            pub.publish(String(data=str(i)))
+        time.sleep(0.5)                             # delivered into the reader's queue
+        spins = 0
+        while recorder.message_count < 250 and spins < 10:
+            executor.spin_once(timeout_sec=0.5)
+            spins += 1
+        assert recorder.message_count == 250
+        # Each wake-up that serves the topic takes up to 1 + DRAIN_MAX messages (one per
+        # wake-up without the draining: 250 spins).
+        assert spins <= 250 // (1 + DRAIN_MAX) + 4, spins
+        recorder.stop()
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    from synchro_ros.io import cdr
+    texts = [cdr.decode_string(m.data) for m in iter_messages(path)]
+    assert texts == [str(i) for i in range(250)]      # all, once each, in order
+
+
 def _cdr_string(text: str) -> bytes:
     raw = text.encode() + b'\x00'
     return b'\x00\x01\x00\x00' + len(raw).to_bytes(4, 'little') + raw
