@@ -7,6 +7,7 @@ on a private ROS domain, talking over loopback.
 """
 
 import argparse
+from contextlib import contextmanager
 import json
 import os
 from pathlib import Path
@@ -240,12 +241,28 @@ def test_replay_of_session_reproduces_counts(tmp_path):
     assert _counts(dst) == _counts(src) == {'/rp/phase': 1, '/rp/value': 200}
 
 
+@contextmanager
+def _private_node(name: str):
+    """Yield (node, executor) in a private rclpy Context; shut everything down after."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(DOMAIN_ID))
+    try:
+        node = rclpy.create_node(name, context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        yield node, executor
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_disk_error_stops_recording_not_the_node(tmp_path, monkeypatch):
     """A write error mid-session: recorder failed with ERROR diagnostics, node still spins."""
     import errno
 
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
     from synchro_ros.io import session_writer
     from synchro_ros.io.session_writer import WriterConfig
@@ -268,12 +285,7 @@ def test_disk_error_stops_recording_not_the_node(tmp_path, monkeypatch):
 
     monkeypatch.setattr(session_writer.os, 'fdopen',
                         lambda fd, *a, **k: FullDisk(real_fdopen(fd, *a, **k)))
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(DOMAIN_ID))
-    try:
-        node = rclpy.create_node('twin_like', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+    with _private_node('twin_like') as (node, executor):
         pub = node.create_publisher(String, 'state', 10)
         ticks = []
         node.create_timer(0.002, lambda: (ticks.append(1), pub.publish(String(data='x' * 200))))
@@ -293,28 +305,18 @@ def test_disk_error_stops_recording_not_the_node(tmp_path, monkeypatch):
             executor.spin_once(timeout_sec=0.05)
         assert len(ticks) > before + 20  # the node keeps stepping and publishing
         recorder.stop()
-        executor.shutdown()
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 def test_one_callback_takes_the_backlog_of_its_topic(tmp_path):
     """A recorder behind its topic catches up in a few callbacks, not one per message."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
+    from synchro_ros.io import cdr
     from synchro_ros.io.session_reader import iter_messages
     from synchro_ros.io.session_writer import WriterConfig
     from synchro_ros.ros.record_node import DRAIN_MAX, SessionRecorder
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(DOMAIN_ID))
-    try:
-        node = rclpy.create_node('backlog', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+    with _private_node('backlog') as (node, executor):
         pub = node.create_publisher(String, 'backlog', QoSProfile(depth=1000))
         recorder = SessionRecorder(node, WriterConfig(directory=tmp_path, fsync=False),
                                    topics=['backlog'])
@@ -335,11 +337,6 @@ def test_one_callback_takes_the_backlog_of_its_topic(tmp_path):
         # wake-up without the draining: 250 spins).
         assert spins <= 250 // (1 + DRAIN_MAX) + 4, spins
         recorder.stop()
-        executor.shutdown()
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
-    from synchro_ros.io import cdr
     texts = [cdr.decode_string(m.data) for m in iter_messages(path)]
     assert texts == [str(i) for i in range(250)]      # all, once each, in order
 
