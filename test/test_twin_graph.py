@@ -285,7 +285,13 @@ def test_clock_mode_drives_use_sim_time_clients() -> None:
         w0, s0 = time.monotonic(), clock.now().nanoseconds * 1e-9
         probe.spin_for(3.0)
         w1, s1 = time.monotonic(), clock.now().nanoseconds * 1e-9
-        assert (s1 - s0) / (w1 - w0) == pytest.approx(2.0, rel=0.05)
+        # The client's ROS time is the twin's simulated time: the stamp of the latest
+        # joint_states, to within a tick (10 ms simulated) and the probe's own lag.
+        assert s1 == pytest.approx(probe.joints[-1][1], abs=0.05)
+        # ... and it runs at the real-time factor, not at wall speed. (The twin drops
+        # steps beyond 0.1 s simulated of catch-up, 50 ms of wall time at factor 2, so
+        # a stall of the machine shows here: the precise factor is bench_twin's.)
+        assert (s1 - s0) / (w1 - w0) == pytest.approx(2.0, rel=0.15)
         assert probe.node.count_publishers('/clock') >= 1
     finally:
         probe.close()
