@@ -20,7 +20,7 @@ import time
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
+FIXTURES = Path(__file__).resolve().parent / 'fixtures' / 'rosbag2'
 DOMAIN_ID = str(70 + os.getpid() % 10)
 
 
@@ -172,8 +172,6 @@ def test_unwritable_directory_is_one_clear_line(tmp_path):
 @pytest.fixture
 def talker():
     path = FIXTURES / 'talker.mcap'
-    if not path.is_file():
-        pytest.skip(f'fixture missing: {path}')
     return path
 
 
@@ -200,8 +198,6 @@ def test_replay_talker_timing(talker):
 def test_replay_foreign_files_skips_unknown_types(name):
     """Files with uninstalled types play the rest and warn once per type."""
     path = FIXTURES / name
-    if not path.is_file():
-        pytest.skip(f'fixture missing: {path}')
     play = _spawn(['-m', 'synchro_ros.ros.replay_node', str(path), '--rate', '5',
                    '--linger', '0'])
     out, err = play.communicate(timeout=30)

@@ -157,10 +157,7 @@ def test_replay_cli_resimulate_exit_codes(session, tmp_path):
 
 def test_foreign_file_cannot_be_resimulated(tmp_path):
     from pathlib import Path
-    talker = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2' / \
-        'talker.mcap'
-    if not talker.is_file():
-        pytest.skip('rosbag2 fixtures not present')
+    talker = Path(__file__).resolve().parent / 'fixtures' / 'rosbag2' / 'talker.mcap'
     with pytest.raises(SessionFileError, match='model_config'):
         resimulate(talker)
 

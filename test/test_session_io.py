@@ -26,7 +26,7 @@ from synchro_ros.io.qos_yaml import from_yaml, QosProfile, to_yaml
 from synchro_ros.io.session_writer import SessionWriter, WriterConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
+FIXTURES = Path(__file__).resolve().parent / 'fixtures' / 'rosbag2'
 STORE = get_typestore(Stores.ROS2_JAZZY)
 TYPES = ['std_msgs/msg/String', 'sensor_msgs/msg/JointState',
          'diagnostic_msgs/msg/DiagnosticStatus', 'diagnostic_msgs/msg/DiagnosticArray',
@@ -40,8 +40,6 @@ def _ament_prefix(monkeypatch):
 
 def _fixture(name: str) -> Path:
     path = FIXTURES / name
-    if not path.is_file():
-        pytest.skip(f'fixture missing: {path}')
     return path
 
 
