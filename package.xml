@@ -14,14 +14,24 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- mcap (session files, with zstandard and lz4 for chunk compression) has no rosdep
+       key: pip install mcap (requirements.txt). -->
+  <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- benchmarks/ compare the model with scipy's solve_ivp. -->
+  <test_depend>python3-scipy</test_depend>
+  <test_depend>python3-matplotlib</test_depend>
+  <!-- The independent readers rosbags and mcap-ros2-support, and pytest-timeout, have no
+       rosdep keys: pip install -r requirements-dev.txt. -->
 
   <export>
     <build_type>ament_python</build_type>
