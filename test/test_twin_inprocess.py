@@ -155,10 +155,33 @@ def test_node_value_checks_name_range_and_value() -> None:
 
 
 # ------------------------------------------------------------------ the node
-def make_twin(ctx, **overrides):
+def make_twin(ctx, start=True, **overrides):
+    """Construct a twin in the private context ``ctx`` and start it (unless ``start``)."""
     from synchro_ros.ros.twin_node import TwinNode
     params = [Parameter(k, value=v) for k, v in overrides.items()]
-    return TwinNode(context=ctx, parameter_overrides=params)
+    node = TwinNode(context=ctx, parameter_overrides=params)
+    if start:
+        node.start()
+    return node
+
+
+def test_construction_neither_compiles_nor_steps_until_start(ctx, monkeypatch) -> None:
+    from synchro_ros.ros import twin_node
+    warmed = []
+    monkeypatch.setattr(twin_node, 'warm_up', lambda: warmed.append(1))
+    node = make_twin(ctx, start=False, publish_rate_hz=1000.0)
+    try:
+        time.sleep(0.2)
+        assert not warmed and not node._loop.running and node.state.sim_ns == 0
+        node.start()
+        node.start()                        # idempotent
+        assert warmed == [1] and node._loop.running
+        deadline = time.monotonic() + 10.0
+        while node.state.sim_ns == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert node.state.sim_ns > 0
+    finally:
+        node.destroy_node()
 
 
 def test_every_parameter_is_declared_with_a_description(ctx) -> None:
@@ -185,7 +208,7 @@ def test_preset_and_overrides_layering(ctx) -> None:
         truck = load_preset('heavy_truck')
         assert node.get_parameter('publish_rate_hz').value == 250.0
         assert node.get_parameter('model.cone.count').value == truck.params.cone.count
-        assert node.model_params == truck.params
+        assert node.state.model_params == truck.params
         assert node.get_parameter('initial.input_speed_rad_s').value == \
             truck.initial.input_speed_rad_s
     finally:
@@ -218,17 +241,17 @@ def test_run_time_parameter_changes(ctx) -> None:
         # Rates apply at once.
         assert node.set_parameters([Parameter('publish_rate_hz', value=100.0),
                                     Parameter('real_time_factor', value=2.0)])[0].successful
-        assert node.scheduler.period_s == pytest.approx(0.01)
-        assert node.scheduler.real_time_factor == 2.0
-        assert node.commands.timeout_s == 0.5
+        assert node.state.scheduler.period_s == pytest.approx(0.01)
+        assert node.state.scheduler.real_time_factor == 2.0
+        assert node.state.commands.timeout_s == 0.5
         assert node.set_parameters([Parameter('command_timeout_s', value=2.0)])[0].successful
-        assert node.commands.timeout_s == 2.0
+        assert node.state.commands.timeout_s == 2.0
         # Model parameters apply at the next reset.
         ok = node.set_parameters([Parameter('model.cone.friction_coefficient', value=0.08)])[0]
-        assert ok.successful and node.pending_reset
-        assert node.sync.p.cone.friction_coefficient == 0.10
+        assert ok.successful and node.state.pending_reset
+        assert node.state.sync.p.cone.friction_coefficient == 0.10
         node.reset()
-        assert node.sync.p.cone.friction_coefficient == 0.08 and not node.pending_reset
+        assert node.state.sync.p.cone.friction_coefficient == 0.08 and not node.state.pending_reset
     finally:
         node.destroy_node()
 
@@ -253,23 +276,23 @@ def test_services_reset_and_pause(ctx) -> None:
             executor.spin_once(timeout_sec=0.01)
 
     try:
-        node.commands.offer('force', 70.0, node._now_s())
-        node.commands.timeout_s = 0.0
+        node.state.commands.offer('force', 70.0, node._now_s())
+        node.state.commands.timeout_s = 0.0
         deadline = time.monotonic() + 30.0
-        while node.shifts == 0 and time.monotonic() < deadline:
+        while node.state.shifts == 0 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
-        assert node.sync.phase.public_name == 'engaged' and node.shifts == 1
+        assert node.state.sync.phase.public_name == 'engaged' and node.state.shifts == 1
         assert call(SetBool, '/synchro_twin/pause', SetBool.Request(data=True)).success
-        t_paused, sim_paused = node.sync.t, node.sim_ns
+        t_paused, sim_paused = node.state.sync.t, node.state.sim_ns
         spin_for(0.3)
-        assert (node.sync.t, node.sim_ns) == (t_paused, sim_paused)
+        assert (node.state.sync.t, node.state.sim_ns) == (t_paused, sim_paused)
         assert call(SetBool, '/synchro_twin/pause', SetBool.Request(data=False)).success
         spin_for(0.2)
-        assert node.sync.t > t_paused
+        assert node.state.sync.t > t_paused
         response = call(Trigger, '/synchro_twin/reset', Trigger.Request())
         assert response.success and 'neutral' in response.message
-        assert node.sync.phase.public_name == 'neutral'
-        assert node.commands.knob_force_n == 0.0
+        assert node.state.sync.phase.public_name == 'neutral'
+        assert node.state.commands.knob_force_n == 0.0
         stop = call(Trigger, '/synchro_twin/stop_recording', Trigger.Request())
         assert not stop.success and 'not recording' in stop.message
     finally:
@@ -283,8 +306,8 @@ def test_report_status_has_every_key(ctx) -> None:
     got = []
     try:
         node.pub_report.publish = got.append
-        node.commands.offer('force', 70.0, node._now_s())
-        node.commands.timeout_s = 0.0
+        node.state.commands.offer('force', 70.0, node._now_s())
+        node.state.commands.timeout_s = 0.0
         for _ in range(2000):
             node._on_tick()
             if got:
@@ -303,22 +326,22 @@ def test_the_tick_runs_in_its_own_thread_and_a_failure_stops_it(ctx) -> None:
     try:
         # No executor spins: the stepping thread alone advances the model.
         deadline = time.monotonic() + 10.0
-        while node.sim_ns < 200_000_000 and time.monotonic() < deadline:
+        while node.state.sim_ns < 200_000_000 and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert node.sim_ns >= 200_000_000 and node.failure is None
+        assert node.state.sim_ns >= 200_000_000 and node.failure is None
 
         def broken(*args):
             raise FloatingPointError('injected')
 
-        with node.lock:
-            node.sync.step = broken
+        with node.state.lock:
+            node.state.sync.step = broken
         deadline = time.monotonic() + 5.0
         while node.failure is None and time.monotonic() < deadline:
             time.sleep(0.01)
         assert isinstance(node.failure, FloatingPointError)
-        stalled = node.sim_ns
+        stalled = node.state.sim_ns
         time.sleep(0.1)
-        assert node.sim_ns == stalled
+        assert node.state.sim_ns == stalled
     finally:
         node.destroy_node()
 

@@ -50,6 +50,7 @@ def test_disk_full_mid_session_stops_recording_not_the_twin(ctx, tmp_path):
         Parameter('real_time_factor', value=0.0), Parameter('publish_rate_hz', value=500.0),
         Parameter('recording.enabled', value=True),
         Parameter('recording.directory', value=str(tmp_path))])
+    node.start()
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     try:
@@ -66,12 +67,12 @@ def test_disk_full_mid_session_stops_recording_not_the_twin(ctx, tmp_path):
         def no_space(*args, **kwargs):
             raise OSError(errno.ENOSPC, 'No space left on device')
         mcap_writer.add_message = no_space
-        t_fail = node.sync.t
+        t_fail = node.state.sync.t
         spin_for(1.0)
         assert node.recording.state == 'failed'
         status = node.recording.diagnostic_status('/synchro_twin/recording')
         assert status.level == DiagnosticStatus.ERROR and 'No space' in status.message
-        assert node.sync.t > t_fail + 0.1 and node.sync.status == 'running'
+        assert node.state.sync.t > t_fail + 0.1 and node.state.sync.status == 'running'
         # What was flushed before the failure is still a readable file (or recoverable).
         assert path.stat().st_size > 0
     finally:

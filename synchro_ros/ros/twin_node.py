@@ -24,36 +24,25 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
-from synchro_ros.errors import ConfigError, SynchroError
-from synchro_ros.model import Command, Phase, Synchronizer
+from synchro_ros.errors import SynchroError
+from synchro_ros.io.twin_session import encode_joints, report_items, report_summary
+from synchro_ros.model import Command, Phase
 from synchro_ros.model.jit import warm_up
+from synchro_ros.ros import qos
 from synchro_ros.ros import twin_core as core
-from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.twin_control import stamp, TwinControl
 from synchro_ros.ros.twin_params_ros import declare_all
 from synchro_ros.ros.twin_recording import TwinRecording
+from synchro_ros.ros.twin_state import TwinState
 
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-JOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.BEST_EFFORT)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.BEST_EFFORT)
 FAST_PERIOD_S = 0.005   # real_time_factor 0: tick period ...
 FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick (the rest: executor)
-REPORT_LEVEL = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
-                'ERROR': DiagnosticStatus.ERROR}
 USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--ros-args '
          '-p NAME:=VALUE ... -r __ns:=/NAMESPACE --params-file FILE]\n'
          '--namespaces runs one twin per namespace in this process (one executor).\n'
@@ -61,9 +50,13 @@ USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--ros-args 
          'docs/interfaces.md.')
 
 
-class TwinNode(TwinControl, Node):
+class TwinNode(Node):
     """
     The digital-twin node: steps the model, takes commands, publishes what it does.
+
+    Construction declares the parameters, builds the model and the endpoints; nothing
+    steps before :meth:`start`. The parts share one :class:`TwinState` (:attr:`state`):
+    :attr:`control` (services, parameters, diagnostics) and :attr:`recording`.
 
     :param kwargs: passed to :class:`rclpy.node.Node` (context, parameter_overrides).
     :raises ConfigError: for an invalid parameter (naming it, its range and value).
@@ -71,53 +64,64 @@ class TwinNode(TwinControl, Node):
 
     def __init__(self, node_name: str = 'synchro_twin', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        # The tick runs in its own thread; every executor callback that touches the
-        # twin's state takes this lock too (see locked()).
-        self.lock = threading.RLock()
-        self.failure: Optional[BaseException] = None
-        self.values = declare_all(self)
-        self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
-        preset = self.values.pop('_preset')
-        self.params_file = self.values.pop('_params_file')
-        self.model_params, self.initial = tp.build_model(self.values)
-        self.sync = self._new_model()
+        values = declare_all(self)
+        self.preset = values.pop('_preset')
+        self.params_file = values.pop('_params_file')
+        self.state = TwinState.from_values(self.get_fully_qualified_name(), values)
+        self.state.use_sim_time = bool(self.get_parameter('use_sim_time').value)
+        self.state.apply_command_limits()
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.commands = core.CommandFilter()
         self._command = Command()
-        self._apply_command_limits()
-        # Simulated time is its own timeline from 0 (as in other simulators): exact to
-        # the nanosecond in stamps and re-simulation keys; /clock carries it.
-        self.sim_ns = 0
-        self.model_epoch_ns = 0  # simulated time of the last reset
-        self.paused = False
-        self.pending_reset = False
-        self.shifts = 0
-        self.last_report_summary = ''
-        self.meter = core.RateMeter(1.0)
         self._last_dropped = 0
-        self._make_endpoints()
+        self._started = False
+        self._make_publishers()
         self._loop = core.StepLoop(self._on_tick, FAST_PERIOD_S, self._on_loop_error,
                                    name=f'step {self.get_fully_qualified_name()}')
         self._schedule()
-        self._diag_timer = self.create_timer(1.0, self.locked(self._publish_diagnostics),
-                                             clock=self.steady)
-        self.add_on_set_parameters_callback(self.locked(self._on_set_parameters))
-        self.add_post_set_parameters_callback(self.locked(self._after_set_parameters))
         # log_time is the ROS time of reception: simulation time when the twin is the
         # clock, the node's clock otherwise.
         self.recording = TwinRecording(
-            self, (lambda: self.sim_ns) if self.values['clock.publish'] else self._ros_now_ns)
-        self._publish_phase(self.sync.phase)
+            self, self.state,
+            (lambda: self.state.sim_ns) if values['clock.publish'] else self._ros_now_ns)
+        self.control = TwinControl(self.state, self.recording, self._publish_phase,
+                                   self._schedule, self._now_s, self.get_logger())
+        self._make_callbacks()
+
+    def start(self) -> None:
+        """
+        Publish the phase, start recording if enabled, load the kernel and start stepping.
+
+        Idempotent. The kernel is loaded (or compiled, the first time) before the first
+        tick, so the first ticks are not late.
+        """
+        if self._started:
+            return
+        self._started = True
+        values = self.state.values
+        self._publish_phase(self.state.sync.phase)
         self.get_logger().info(
-            f'{preset.name} twin at {self.values["publish_rate_hz"]:g} Hz, real-time factor '
-            f'{self.values["real_time_factor"]:g}, actuation {self.values["actuation.mode"]}'
+            f'{self.preset.name} twin at {values["publish_rate_hz"]:g} Hz, real-time factor '
+            f'{values["real_time_factor"]:g}, actuation {values["actuation.mode"]}'
             + (f', params file {self.params_file}' if self.params_file else ''))
-        if self.values['recording.enabled']:
-            self.recording.start()
-        # Load (or compile, the first time) the model's kernel before the first tick, so
-        # the first ticks are not late.
+        if values['recording.enabled']:
+            with self.state.lock:
+                self.recording.start()
         warm_up()
         self._loop.start()
+
+    @property
+    def failure(self) -> Optional[BaseException]:
+        """Return the exception that stopped the stepping thread, None while it runs."""
+        return self.state.failure
+
+    def reset(self) -> str:
+        """
+        Return to neutral (see :meth:`TwinControl.reset`); callable from any thread.
+
+        :return: a one-line description of the new state.
+        :raises ConfigError: if the parameters in force cannot build a model.
+        """
+        return self.control.reset()
 
     def locked(self, callback: Callable) -> Callable:
         """
@@ -126,7 +130,7 @@ class TwinNode(TwinControl, Node):
         :param callback: a subscription, service, timer or parameter callback.
         :return: the wrapped callback.
         """
-        lock = self.lock
+        lock = self.state.lock
 
         def run(*args: Any) -> Any:
             with lock:
@@ -134,51 +138,48 @@ class TwinNode(TwinControl, Node):
         return run
 
     # -- construction ----------------------------------------------------------
-    def _new_model(self) -> Synchronizer:
-        mesh = self.values['mesh_angle_rad']
-        try:
-            return Synchronizer(self.model_params, self.initial,
-                                None if math.isnan(mesh) else mesh, self.values['seed'],
-                                self.values['actuation.mode'])
-        except ConfigError as err:
-            raise ConfigError(f'parameter {err}') from None
-
-    def _make_endpoints(self) -> None:
+    def _make_publishers(self) -> None:
         # Every QoS event handler is one more entity the executor scans on each wake-up
-        # (500-1000 times a second): go without the default ones (they only log). A
-        # best-effort volatile subscription is compatible with every publisher anyway.
+        # (500-1000 times a second): go without the default ones (they only log).
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
-        quiet_sub = SubscriptionEventCallbacks(use_default_callbacks=False)
-        self.pub_joints = self.create_publisher(JointState, 'joint_states', JOINT_QOS,
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', qos.STREAM,
                                                 event_callbacks=quiet)
-        self.pub_phase = self.create_publisher(String, 'phase', LATCHED, event_callbacks=quiet)
-        self.pub_report = self.create_publisher(DiagnosticStatus, 'shift_report', LATCHED,
+        self.pub_phase = self.create_publisher(String, 'phase', qos.LATCHED,
+                                               event_callbacks=quiet)
+        self.pub_report = self.create_publisher(DiagnosticStatus, 'shift_report', qos.LATCHED,
                                                 event_callbacks=quiet)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS,
                                               event_callbacks=quiet)
-        self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS,
+        self.pub_clock = self.create_publisher(ClockMsg, '/clock', qos.CLOCK,
                                                event_callbacks=quiet) \
-            if self.values['clock.publish'] else None
-        self.create_subscription(Float64, 'shift_force', self.locked(self._on_force),
-                                 COMMAND_QOS, event_callbacks=quiet_sub)
-        self.create_subscription(Float64, 'sleeve_velocity', self.locked(self._on_velocity),
-                                 COMMAND_QOS, event_callbacks=quiet_sub)
-        self.create_service(Trigger, '~/reset', self.locked(self._on_reset))
-        self.create_service(SetBool, '~/pause', self.locked(self._on_pause))
+            if self.state.values['clock.publish'] else None
 
-    def _apply_command_limits(self) -> None:
-        self.commands.max_knob_force_n = self.values['command.max_knob_force_n']
-        self.commands.max_sleeve_velocity_m_s = self.values['command.max_sleeve_velocity_m_s']
-        self.commands.timeout_s = self.values['command_timeout_s']
+    def _make_callbacks(self) -> None:
+        # A best-effort volatile subscription is compatible with every publisher.
+        quiet_sub = SubscriptionEventCallbacks(use_default_callbacks=False)
+        control, recording = self.control, self.recording
+        self.create_subscription(Float64, 'shift_force', self.locked(self._on_force),
+                                 qos.COMMAND, event_callbacks=quiet_sub)
+        self.create_subscription(Float64, 'sleeve_velocity', self.locked(self._on_velocity),
+                                 qos.COMMAND, event_callbacks=quiet_sub)
+        self.create_service(Trigger, '~/reset', self.locked(control.on_reset))
+        self.create_service(SetBool, '~/pause', self.locked(control.on_pause))
+        self.create_service(Trigger, '~/start_recording', self.locked(recording.on_start))
+        self.create_service(Trigger, '~/stop_recording', self.locked(recording.on_stop))
+        self._diag_timer = self.create_timer(1.0, self.locked(self._publish_diagnostics),
+                                             clock=self.steady)
+        self.add_on_set_parameters_callback(self.locked(control.on_set_parameters))
+        self.add_post_set_parameters_callback(self.locked(control.after_set_parameters))
 
     def _schedule(self) -> None:
         """Set the stepping period and (re)create the scheduler from the current rates."""
-        period = 1.0 / self.values['publish_rate_hz']
-        self.substeps = max(1, math.ceil(period / self.values['physics.max_step_s'] - 1e-9))
-        self.period_ns = round(period * 1e9)
-        rtf = self.values['real_time_factor']
-        self.scheduler = core.RealTimeScheduler(period, rtf) if rtf > 0 else None
-        self.meter.reset()
+        twin = self.state
+        period = 1.0 / twin.values['publish_rate_hz']
+        twin.substeps = max(1, math.ceil(period / twin.values['physics.max_step_s'] - 1e-9))
+        twin.period_ns = round(period * 1e9)
+        rtf = twin.values['real_time_factor']
+        twin.scheduler = core.RealTimeScheduler(period, rtf) if rtf > 0 else None
+        twin.meter.reset()
         self._loop.period_s = period if rtf > 0 else FAST_PERIOD_S
 
     # -- commands ---------------------------------------------------------------
@@ -191,7 +192,8 @@ class TwinNode(TwinControl, Node):
         # The node's ROS time, called for every recorded message: without use_sim_time it
         # is the system clock, read without building a Time object (1000s of calls a
         # second).
-        return self.get_clock().now().nanoseconds if self._use_sim_time else time.time_ns()
+        return self.get_clock().now().nanoseconds if self.state.use_sim_time \
+            else time.time_ns()
 
     def _on_force(self, msg: Float64) -> None:
         self._offer('force', msg.data)
@@ -200,57 +202,62 @@ class TwinNode(TwinControl, Node):
         self._offer('velocity', msg.data)
 
     def _offer(self, kind: str, value: float) -> None:
-        if not self.commands.offer(kind, value, self._now_s()):
-            self.get_logger().warning(f'{self.commands.last_rejection} '
-                                      f'({self.commands.rejected} rejected so far)',
+        commands = self.state.commands
+        if not commands.offer(kind, value, self._now_s()):
+            self.get_logger().warning(f'{commands.last_rejection} '
+                                      f'({commands.rejected} rejected so far)',
                                       throttle_duration_sec=1.0)
 
     # -- stepping ---------------------------------------------------------------
     def _on_tick(self) -> None:
-        with self.lock:
+        with self.state.lock:
             self._tick()
 
     def _on_loop_error(self, exc: BaseException) -> None:
-        self.failure = exc
+        self.state.failure = exc
         self.get_logger().fatal('stepping stopped by an error:\n' +
                                 ''.join(traceback.format_exception(exc)).rstrip())
 
     def _tick(self) -> None:
+        twin = self.state
         now = self._now_s()
-        if self.paused or self.sync.status != 'running':
+        if twin.paused or twin.sync.status != 'running':
             self._publish_clock()
             return
-        force, velocity = self.commands.current(now)
+        force, velocity = twin.commands.current(now)
         command = self._command
         if (force, velocity) != (command.knob_force_n, command.sleeve_velocity_m_s):
             command = self._command = Command(knob_force_n=force, sleeve_velocity_m_s=velocity)
-        if self.scheduler is None:
+        scheduler = twin.scheduler
+        if scheduler is None:
             deadline = now + FAST_BUDGET_S
-            while self.sync.status == 'running' and self._now_s() < deadline:
+            while twin.sync.status == 'running' and self._now_s() < deadline:
                 self._advance(command)
         else:
-            for _ in range(self.scheduler.due(now)):
-                if self.sync.status != 'running':
+            for _ in range(scheduler.due(now)):
+                if twin.sync.status != 'running':
                     break
                 self._advance(command)
-            dropped = self.scheduler.dropped_steps
+            dropped = scheduler.dropped_steps
             if dropped > self._last_dropped:
                 self.get_logger().warning(
                     f'stepping fell behind the wall clock: {dropped} steps dropped so far',
                     throttle_duration_sec=5.0)
                 self._last_dropped = dropped
-        self.meter.add(now, self.sim_ns * 1e-9)
+        twin.meter.add(now, twin.sim_ns * 1e-9)
         self._publish_clock()
 
     def _advance(self, command: Command) -> None:
         """Step the model by one publish period and publish the result."""
-        dt = self.period_ns * 1e-9 / self.substeps
-        recording = self.recording.active
-        for _ in range(self.substeps):
-            if recording:
-                self.recording.note_step(self.model_epoch_ns * 1e-9 + self.sync.t, dt,
-                                         command.knob_force_n, command.sleeve_velocity_m_s)
-            result = self.sync.step(dt, command)
+        twin = self.state
+        sync, recording = twin.sync, self.recording
+        dt = twin.period_ns * 1e-9 / twin.substeps
+        active = recording.active
+        for _ in range(twin.substeps):
+            if active:
+                recording.note_step(twin.model_epoch_ns * 1e-9 + sync.t, dt,
+                                    command.knob_force_n, command.sleeve_velocity_m_s)
+            result = sync.step(dt, command)
             for event in result.events:
                 self.get_logger().debug(
                     f'{event.time_s:.6f} s: {event.from_phase.public_name} -> '
@@ -261,46 +268,69 @@ class TwinNode(TwinControl, Node):
             if result.status != 'running':
                 self.get_logger().error(f'model failed: {result.message}; call ~/reset')
                 break
-        self.sim_ns += self.period_ns
+        twin.sim_ns += twin.period_ns
         # Published as exact CDR bytes (io.cdr): 2-3 us to encode, against some 50 us for
         # rclpy's conversion of a JointState; the session records the same bytes.
-        data = core.encode_joints(self.sim_ns, result.state, result.forces)
+        data = encode_joints(twin.sim_ns, result.state, result.forces)
         self.pub_joints.publish(data)
-        if recording:
-            self.recording.note_joints(data)
+        if active:
+            recording.note_joints(data)
 
     def _publish_clock(self) -> None:
         if self.pub_clock is not None:
-            self.pub_clock.publish(ClockMsg(clock=stamp(self.sim_ns)))
+            self.pub_clock.publish(ClockMsg(clock=stamp(self.state.sim_ns)))
 
     def _publish_phase(self, phase: Phase) -> None:
         self.pub_phase.publish(String(data=phase.public_name))
         self.recording.note_phase(phase.public_name)
 
     def _publish_report(self, report: dict) -> None:
-        outcome = report.get('outcome', '')
-        self.shifts += 1
-        summary = core.report_summary(report)
-        self.last_report_summary = summary
-        level = REPORT_LEVEL[core.REPORT_LEVELS.get(outcome, 'WARN')]
-        items = core.report_items(report)
-        name, fqn = f'{self.get_fully_qualified_name()}/shift', self.get_fully_qualified_name()
+        twin = self.state
+        twin.shifts += 1
+        summary = report_summary(report)
+        twin.last_report_summary = summary
+        level = qos.outcome_level(report.get('outcome', ''))
+        items = report_items(report)
+        name, fqn = f'{twin.fqn}/shift', twin.fqn
         self.pub_report.publish(DiagnosticStatus(
             level=level, name=name, message=summary, hardware_id=fqn,
             values=[KeyValue(key=k, value=v) for k, v in items]))
         self.recording.note_report(level, name, summary, fqn, items)
-        self.get_logger().info(f'shift {self.shifts}: {summary}')
+        self.get_logger().info(f'shift {twin.shifts}: {summary}')
+
+    def _publish_diagnostics(self) -> None:
+        self.pub_diag.publish(self.control.diagnostics())
 
     def close(self) -> None:
         """Stop stepping and recording (finish the file); call before destroying the node."""
         self._loop.stop()
-        with self.lock:
+        with self.state.lock:
             self.recording.stop()
 
     def destroy_node(self) -> None:
         """Stop stepping, then destroy the node (a recording is finished by close())."""
         self._loop.stop()
         super().destroy_node()
+
+
+def make_twins(namespaces: Optional[List[str]]) -> List[TwinNode]:
+    """
+    Construct one twin per namespace (one twin without namespaces); none started.
+
+    :param namespaces: the namespaces of ``--namespaces``, or None.
+    :return: the nodes.
+    :raises SynchroError: for an invalid parameter (the nodes built so far destroyed).
+    """
+    nodes: List[TwinNode] = []
+    try:
+        for namespace in namespaces or [None]:
+            nodes.append(TwinNode() if namespace is None else TwinNode(namespace=namespace))
+    except SynchroError:
+        for node in nodes:
+            node.close()
+            node.destroy_node()
+        raise
+    return nodes
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -323,17 +353,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    nodes: List[TwinNode] = []
     try:
-        for namespace in namespaces or [None]:
-            nodes.append(TwinNode() if namespace is None else TwinNode(namespace=namespace))
+        nodes = make_twins(namespaces)
     except SynchroError as err:
         print(f'synchro_twin: {err}', file=sys.stderr)
-        for node in nodes:
-            node.close()
-            node.destroy_node()
         rclpy.try_shutdown()
         return 2
+    for node in nodes:
+        node.start()
     executor = SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)

@@ -8,41 +8,36 @@ A recording error never stops the twin: it shows as ERROR in ``/diagnostics`` an
 the service response.
 """
 
-import math
-from typing import Any, Callable, Optional
+from typing import Callable, Optional
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.node import Node
 from std_srvs.srv import Trigger
 from synchro_ros.errors import SynchroError
-from synchro_ros.io import cdr, twin_session
-from synchro_ros.io.qos_yaml import QosProfile, to_yaml
+from synchro_ros.io import cdr, topic_qos, twin_session
 from synchro_ros.io.session_writer import session_metadata, WriterConfig
 from synchro_ros.ros.record_node import SessionRecorder
-
-
-# Offered QoS of the twin's publishers, as Jazzy writes it into the channel metadata.
-_STREAM_QOS = to_yaml([QosProfile(depth=10)])
-_LATCHED_QOS = to_yaml([QosProfile(depth=1, durability='transient_local')])
+from synchro_ros.ros.twin_state import mesh_angle, TwinState
 
 
 class TwinRecording:
     """
     Record the twin's session into ``recording.directory``.
 
-    :param node: the twin node (``values``, ``model_params``, ``initial``, ``sync``,
-        ``locked`` for its service callbacks).
-    :param sim_time_ns: source of the log time: the twin's simulation time [ns].
+    :param node: the node that owns the recorder's subscriptions and timers, resolves
+        topic names and logs.
+    :param state: the twin's shared state (parameter values, model, simulated time).
+    :param sim_time_ns: source of the log time [ns].
     """
 
-    def __init__(self, node: Any, sim_time_ns: Callable[[], int]) -> None:
+    def __init__(self, node: Node, state: TwinState, sim_time_ns: Callable[[], int]) -> None:
         self._node = node
+        self._twin = state
         self._sim_time_ns = sim_time_ns
         self._recorder: Optional[SessionRecorder] = None
         self._run: Optional[tuple] = None   # (dt, knob, velocity), next step's start time
         self._own: dict = {}                # own topic kind -> absolute topic recorded
         self._error = ''
-        node.create_service(Trigger, '~/start_recording', node.locked(self._on_start))
-        node.create_service(Trigger, '~/stop_recording', node.locked(self._on_stop))
 
     @property
     def state(self) -> str:
@@ -53,18 +48,17 @@ class TwinRecording:
 
     def metadata(self) -> dict:
         """Return the ``synchro_ros`` metadata record: what re-simulates the session."""
-        node = self._node
-        mesh = node.values['mesh_angle_rad']
+        twin, values = self._twin, self._twin.values
         return session_metadata(
-            node.model_params.to_mapping(),
-            {'initial.input_speed_rad_s': node.initial.input_speed_rad_s,
-             'initial.output_speed_rad_s': node.initial.output_speed_rad_s},
-            {'mesh_angle_rad': None if math.isnan(mesh) else mesh, 'seed': node.values['seed']},
-            extra={'preset': node.values['preset'],
-                   'actuation.mode': node.values['actuation.mode'],
-                   'publish_rate_hz': node.values['publish_rate_hz'],
-                   'real_time_factor': node.values['real_time_factor'],
-                   'node': node.get_fully_qualified_name()})
+            twin.model_params.to_mapping(),
+            {'initial.input_speed_rad_s': twin.initial.input_speed_rad_s,
+             'initial.output_speed_rad_s': twin.initial.output_speed_rad_s},
+            {'mesh_angle_rad': mesh_angle(values), 'seed': values['seed']},
+            extra={'preset': values['preset'],
+                   'actuation.mode': values['actuation.mode'],
+                   'publish_rate_hz': values['publish_rate_hz'],
+                   'real_time_factor': values['real_time_factor'],
+                   'node': twin.fqn})
 
     def start(self) -> str:
         """
@@ -74,7 +68,7 @@ class TwinRecording:
         """
         if self._recorder is not None and self._recorder.state == 'recording':
             return str(self._recorder.files[-1])
-        values = self._node.values
+        values = self._twin.values
         self._error = ''
         try:
             config = WriterConfig(directory=values['recording.directory'],
@@ -106,12 +100,11 @@ class TwinRecording:
         """Write the model configuration in force (at start of recording and every reset)."""
         if not self.active:
             return
-        node = self._node
-        mesh = node.values['mesh_angle_rad']
+        twin = self._twin
         self._run = None      # the next step starts a new command record
         self._write(self._config_topic, twin_session.encode_config(
-            node.model_params, node.initial, None if math.isnan(mesh) else mesh,
-            node.values['seed'], node.values['actuation.mode'], node.model_epoch_ns * 1e-9))
+            twin.model_params, twin.initial, mesh_angle(twin.values), twin.values['seed'],
+            twin.values['actuation.mode'], twin.model_epoch_ns * 1e-9))
 
     def note_step(self, t_start_s: float, dt_s: float, knob_force_n: float,
                   sleeve_velocity_m_s: float) -> None:
@@ -172,14 +165,15 @@ class TwinRecording:
 
     def _add_own_channels(self) -> None:
         """Register model_config, applied_command and the twin's own publications."""
-        own_qos = {'joint_states': ('sensor_msgs/msg/JointState', _STREAM_QOS),
-                   'phase': ('std_msgs/msg/String', _LATCHED_QOS),
-                   'shift_report': ('diagnostic_msgs/msg/DiagnosticStatus', _LATCHED_QOS)}
+        own_qos = {'joint_states': ('sensor_msgs/msg/JointState', topic_qos.STREAM_YAML),
+                   'phase': ('std_msgs/msg/String', topic_qos.LATCHED_YAML),
+                   'shift_report': ('diagnostic_msgs/msg/DiagnosticStatus',
+                                    topic_qos.LATCHED_YAML)}
         for name, topic in self._own.items():
             self._recorder.add_own_channel(topic, *own_qos[name])
         # What a latched subscription would have received first: the phase in force.
-        self.note_phase(self._node.sync.phase.public_name)
-        fqn = self._node.get_fully_qualified_name()
+        self.note_phase(self._twin.sync.phase.public_name)
+        fqn = self._twin.fqn
         self._config_topic = twin_session.config_topic(fqn)
         self._command_topic = twin_session.command_topic(fqn)
         self._recorder.add_own_channel(self._config_topic, twin_session.CONFIG_TYPE,
@@ -188,7 +182,7 @@ class TwinRecording:
                                        twin_session.COMMAND_QOS)
         # A model already under way cannot be rebuilt from its parameters: the session
         # re-simulates from the next reset then (or from here when nothing ran yet).
-        if self._node.sync.t == 0.0:
+        if self._twin.sync.t == 0.0:
             self.note_config()
 
     def _write(self, topic: str, data: bytes) -> None:
@@ -219,20 +213,22 @@ class TwinRecording:
         """
         if self._error:
             return DiagnosticStatus(level=DiagnosticStatus.ERROR, name=name, message=self._error,
-                                    hardware_id=self._node.get_fully_qualified_name())
+                                    hardware_id=self._twin.fqn)
         if self._recorder is None:
             return DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message='off',
-                                    hardware_id=self._node.get_fully_qualified_name())
+                                    hardware_id=self._twin.fqn)
         return self._recorder.diagnostic_status(name)
 
-    def _on_start(self, request: Trigger.Request, response: Trigger.Response
-                  ) -> Trigger.Response:
+    def on_start(self, request: Trigger.Request, response: Trigger.Response
+                 ) -> Trigger.Response:
+        """Serve ``~/start_recording``: the message names the file or the error."""
         response.message = self.start()
         response.success = self.state == 'recording'
         return response
 
-    def _on_stop(self, request: Trigger.Request, response: Trigger.Response
-                 ) -> Trigger.Response:
+    def on_stop(self, request: Trigger.Request, response: Trigger.Response
+                ) -> Trigger.Response:
+        """Serve ``~/stop_recording``: the message names the files or the reason."""
         was = self.state
         response.message = self.stop()
         response.success = was == 'recording' and self.state != 'failed'
