@@ -93,7 +93,7 @@ def _session(tmp_path, prefix=''):
     """Write a session of one simulated shift the way the twin publishes it."""
     rosbags = pytest.importorskip('rosbags.typesys')
     from synchro_ros.io.session_writer import SessionWriter, WriterConfig
-    from synchro_ros.ros.twin_core import JOINT_NAMES, joint_arrays, report_items
+    from synchro_ros.io.twin_session import JOINT_NAMES, joint_arrays, report_items
     store = rosbags.get_typestore(rosbags.Stores.ROS2_JAZZY)
     t = store.types
     pr = load_preset('passenger_car')

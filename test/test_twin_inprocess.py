@@ -17,6 +17,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 from synchro_ros.errors import ConfigError
+from synchro_ros.io import twin_session
 from synchro_ros.model import param_specs, REPORT_KEYS
 from synchro_ros.ros import twin_core as core
 from synchro_ros.ros import twin_params as tp
@@ -121,17 +122,17 @@ def test_command_filter_timeout_drops_to_zero() -> None:
 def test_report_values_round_trip() -> None:
     report = {'completed': True, 'clash': False, 'outcome': 'engaged', 'count': 3,
               'shift_time_s': 0.1318772958374023, 'sync_time_s': None, 'x': 1e-17}
-    items = core.report_items(report)
+    items = twin_session.report_items(report)
     assert dict(items)['shift_time_s'] == '0.1318772958374023'
     assert dict(items)['sync_time_s'] == ''
-    assert core.parse_report(items) == report
-    assert core.report_summary(report).startswith('engaged in 0.132 s')
+    assert twin_session.parse_report(items) == report
+    assert twin_session.report_summary(report).startswith('engaged in 0.132 s')
 
 
 def test_joint_arrays_follow_the_contract() -> None:
     state = list(range(25))
     forces = {'cone_torque_nm': 5.0, 'driveline_torque_nm': 7.0, 'sleeve_force_n': 9.0}
-    pos, vel, eff = core.joint_arrays(state, forces)
+    pos, vel, eff = twin_session.joint_arrays(state, forces)
     assert pos == [0, 3, 5, 9, 11] and vel == [1, 4, 6, 10, 12]
     assert eff == [5.0, -5.0, 9.0, 7.0, 7.0]
 

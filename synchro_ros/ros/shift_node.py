@@ -18,20 +18,17 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
+from synchro_ros.io.twin_session import parse_report
 from synchro_ros.model import DriverProfile, Phase, RampProfile, StepProfile
-from synchro_ros.ros.twin_core import parse_report
+from synchro_ros.ros import qos
 
 EXIT_ENGAGED, EXIT_CLASH, EXIT_TIMEOUT = 0, 1, 2
-LATCHED_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_SUB = qos.LATCHED_SUBSCRIPTION
+COMMAND_QOS = qos.RELIABLE_COMMAND
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,8 +1,8 @@
 """
 Hold the arithmetic of ``synchro_twin``, free of rclpy.
 
-Real-time scheduling, the stepping thread, command filtering, joint mapping,
-shift-report formatting and the process setup of ``main``. The scheduler never
+Real-time scheduling, the stepping thread, command filtering and the process setup
+of ``main`` (the message formats are in :mod:`synchro_ros.io.twin_session`). The scheduler never
 integrates a wall-clock interval: it tells the node how many whole fixed steps of
 simulated time are due, given the steady clock.
 """
@@ -14,12 +14,6 @@ import math
 import threading
 import time
 from typing import Callable, List, Optional, Tuple
-
-# The message formats are shared with offline sessions and re-simulation (io layer).
-from synchro_ros.io.twin_session import (encode_joints, format_value,  # noqa: F401
-                                         joint_arrays, JOINT_NAMES, parse_report,
-                                         parse_value, report_items, REPORT_LEVELS,
-                                         report_summary)
 
 
 class RealTimeScheduler:
