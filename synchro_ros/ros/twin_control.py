@@ -7,7 +7,7 @@ state's lock, so they never run while the stepping thread is inside a tick.
 """
 
 import math
-from typing import Callable, List
+from typing import Callable, List, Optional, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -40,17 +40,21 @@ class TwinControl:
     :param publish_phase: publishes (and records) the phase in force.
     :param reschedule: applies the rates in force to the stepping.
     :param now_s: the steady clock of the stepping [s].
+    :param check_topics: the reason a run-time ``recording.topics`` is refused, or None.
     :param logger: the node's logger.
     """
 
     def __init__(self, state: TwinState, recording: TwinRecording,
                  publish_phase: Callable[[Phase], None], reschedule: Callable[[], None],
-                 now_s: Callable[[], float], logger: RcutilsLogger) -> None:
+                 now_s: Callable[[], float],
+                 check_topics: Callable[[Sequence[str]], Optional[str]],
+                 logger: RcutilsLogger) -> None:
         self._twin = state
         self._recording = recording
         self._publish_phase = publish_phase
         self._reschedule = reschedule
         self._now_s = now_s
+        self._check_topics = check_topics
         self._logger = logger
 
     # -- services ---------------------------------------------------------------
@@ -97,24 +101,40 @@ class TwinControl:
 
     # -- parameters ---------------------------------------------------------------
     def on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
-        """Refuse, with a reason, a parameter change that is invalid."""
-        candidate = dict(self._twin.values)
+        """Refuse, with a reason, a change that is invalid or that a peer may not make."""
+        twin = self._twin
+        candidate = dict(twin.values)
         for p in params:
-            if p.name in tp.NODE_PARAM_BY_NAME:
-                reason = tp.check_node_value(p.name, p.value)
-                if reason:
-                    return SetParametersResult(successful=False, reason=reason)
+            reason = self._reason(p.name, p.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
             if p.name in candidate:
                 candidate[p.name] = p.value
         if any(p.name in tp.MODEL_SPECS or p.name.startswith(('initial.', 'mesh_', 'seed',
                                                               'actuation.'))
                for p in params):
             try:
-                new_model(candidate)
+                for values in tp.each_table_alone(candidate, [p.name for p in params]):
+                    new_model(values)
             except ConfigError as err:
                 return SetParametersResult(successful=False,
                                            reason=str(err).removeprefix('parameter '))
         return SetParametersResult(successful=True)
+
+    def _reason(self, name: str, value: object) -> str:
+        """Return why one run-time change is refused, empty if it is not."""
+        if name == 'use_sim_time':
+            if value != self._twin.use_sim_time:
+                return ('use_sim_time is read-only after start (a peer publishing /clock '
+                        'would set the session log times)')
+            return ''
+        if name not in tp.NODE_PARAM_BY_NAME:
+            return ''
+        reason = tp.check_node_value(name, value) or \
+            tp.run_time_reason(name, value, self._twin.start_values)
+        if not reason and name == 'recording.topics':
+            reason = self._check_topics(value)
+        return reason or ''
 
     def after_set_parameters(self, params: List[Parameter]) -> None:
         """Apply accepted changes: rates and command limits at once, the model at reset."""

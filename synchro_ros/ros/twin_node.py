@@ -36,8 +36,9 @@ from synchro_ros.model import Command, Phase
 from synchro_ros.model.jit import warm_up
 from synchro_ros.ros import qos
 from synchro_ros.ros import twin_core as core
+from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.twin_control import stamp, TwinControl
-from synchro_ros.ros.twin_params_ros import declare_all
+from synchro_ros.ros.twin_params_ros import declare_all, expand_topics, topics_reason
 from synchro_ros.ros.twin_recording import TwinRecording
 from synchro_ros.ros.twin_state import TwinState
 
@@ -84,7 +85,8 @@ class TwinNode(Node):
             self, self.state,
             (lambda: self.state.sim_ns) if values['clock.publish'] else self._ros_now_ns)
         self.control = TwinControl(self.state, self.recording, self._publish_phase,
-                                   self._schedule, self._now_s, self.get_logger())
+                                   self._schedule, self._now_s, self._topics_reason,
+                                   self.get_logger())
         self._make_callbacks()
 
     def start(self) -> None:
@@ -170,6 +172,13 @@ class TwinNode(Node):
                                              clock=self.steady)
         self.add_on_set_parameters_callback(self.locked(control.on_set_parameters))
         self.add_post_set_parameters_callback(self.locked(control.after_set_parameters))
+
+    def _topics_reason(self, topics: Sequence[str]) -> Optional[str]:
+        # At run time only the twin's own topics, /diagnostics and those given at start.
+        start = self.state.start_values
+        own = list(tp.DEFAULT_RECORDED_TOPICS) + (['/clock'] if start['clock.publish'] else [])
+        allowed = set(expand_topics(self, own + list(start['recording.topics'])))
+        return topics_reason(self, topics, allowed)
 
     def _schedule(self) -> None:
         """Set the stepping period and (re)create the scheduler from the current rates."""

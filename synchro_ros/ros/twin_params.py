@@ -10,6 +10,7 @@ which rclpy applies on top of the declared defaults.
 
 from dataclasses import dataclass
 import math
+import os
 from pathlib import Path
 from typing import Any, Dict, Iterable, Mapping, Optional, Tuple
 
@@ -66,15 +67,17 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               'longest model step: a publish period is split into equal steps no longer '
               'than this'),
     NodeParam('real_time_factor', 1.0, '-', 0.0, 100.0,
-              'simulation seconds per wall second; 0 = as fast as possible'),
+              'simulation seconds per wall second, 0 or at least 0.01; 0 = as fast as '
+              'possible'),
     NodeParam('clock.publish', False, '-', None, None,
               'publish /clock (the twin becomes the time source)', applies=START),
     NodeParam('command_timeout_s', 0.5, 's', 0.0, 3600.0,
               'command falls back to zero when none arrived for this long; 0 = never'),
     NodeParam('command.max_knob_force_n', 1000.0, 'N', 1.0, 1e5,
-              'shift_force commands beyond +-this are rejected'),
+              'shift_force commands beyond +-this are rejected; at run time only lowered'),
     NodeParam('command.max_sleeve_velocity_m_s', 1.0, 'm/s', 1e-3, 100.0,
-              'sleeve_velocity commands beyond +-this are rejected'),
+              'sleeve_velocity commands beyond +-this are rejected; at run time only '
+              'lowered'),
     NodeParam('actuation.mode', 'force', '-', None, None,
               'force: knob force through the linkage; velocity: sleeve velocity servo',
               ('force', 'velocity'), RESET),
@@ -86,9 +89,14 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
     NodeParam('recording.enabled', False, '-', None, None,
               'record the session from start (also ~/start_recording)', applies=START),
     NodeParam('recording.directory', '.', '-', None, None,
-              'the only directory session files are created in'),
+              'the only directory session files are created in; at run time only under '
+              'recording.root'),
+    NodeParam('recording.root', '', '-', None, None,
+              'recording.directory can never leave this directory (empty: '
+              'recording.directory at start)', applies=START),
     NodeParam('recording.topics', list(DEFAULT_RECORDED_TOPICS), '-', None, None,
-              'topics recorded (relative names resolve in the namespace)'),
+              'topics recorded (relative names resolve in the namespace); at run time only '
+              "the twin's own, /diagnostics and those given at start"),
     NodeParam('recording.compression', 'zstd', '-', None, None,
               'chunk compression of session files', ('zstd', 'lz4', 'none')),
     NodeParam('recording.max_loss_s', 1.0, 's', 0.01, 3600.0,
@@ -96,6 +104,11 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
 )
 
 NODE_PARAM_BY_NAME: Dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
+# Smallest real-time factor above 0: smaller ones would hold the twin still for hours.
+MIN_REAL_TIME_FACTOR = 0.01
+# Limits a peer may lower at run time but never raise above their start values.
+LOWER_ONLY = ('command.max_knob_force_n', 'command.max_sleeve_velocity_m_s')
+FRICTION_TABLE = ('model.cone.friction_table_slip_rad_s', 'model.cone.friction_table_mu')
 MODEL_SPECS: Dict[str, ParamSpec] = {s.key: s for s in param_specs()}
 
 
@@ -157,7 +170,85 @@ def check_node_value(name: str, value: Any) -> Optional[str]:
             return f'{name} = {value!r} is out of range [{p.lo}, {p.hi}]{_unit(p.unit)}'
     if name == 'recording.topics' and not all(isinstance(t, str) and t for t in value):
         return f'{name} = {value!r} must be a list of topic names'
+    if name == 'real_time_factor' and 0.0 < value < MIN_REAL_TIME_FACTOR:
+        return f'{name} = {value!r} is below {MIN_REAL_TIME_FACTOR} (0 = as fast as possible)'
+    if name == 'mesh_angle_rad' and math.isinf(value):
+        return f'{name} = {value!r} is not an angle (NaN = random)'
+    if name in ('recording.directory', 'recording.root') and '\0' in value:
+        return f'{name} = {value!r} is not a directory path'
+    if name == 'recording.directory' and not value:
+        return f'{name} = {value!r} is not a directory path'
     return None
+
+
+def recording_root(values: Mapping[str, Any]) -> str:
+    """
+    Return the directory recordings are confined to: ``recording.root`` or the start directory.
+
+    :param values: the parameter values at start.
+    :return: an absolute path with symbolic links resolved.
+    """
+    return os.path.realpath(values['recording.root'] or values['recording.directory'])
+
+
+def directory_reason(directory: str, root: str) -> Optional[str]:
+    """
+    Check that ``directory`` lies in ``root`` (both with symbolic links resolved).
+
+    :param directory: a ``recording.directory`` value (relative: to the working directory).
+    :param root: the recording root.
+    :return: None if inside, else a reason naming both.
+    """
+    real, top = os.path.realpath(directory), os.path.realpath(root)
+    if os.path.commonpath([real, top]) != top:
+        return f'recording.directory = {directory!r} is outside recording.root = {root!r}'
+    return None
+
+
+def run_time_reason(name: str, value: Any, start_values: Mapping[str, Any]) -> Optional[str]:
+    """
+    Check a change made at run time against the rules that confine a peer.
+
+    A valid value (:func:`check_node_value`) may still be refused here: the command
+    limits above their start values, a recording directory outside ``recording.root``.
+
+    :param name: a name in :data:`NODE_PARAMS`.
+    :param value: the proposed value.
+    :param start_values: the parameter values at start.
+    :return: None if allowed, else the reason.
+    """
+    if name in LOWER_ONLY and value > start_values[name]:
+        p = NODE_PARAM_BY_NAME[name]
+        return (f'{name} = {value!r}{_unit(p.unit)} is above its start value '
+                f'{start_values[name]!r}{_unit(p.unit)}: at run time it can only be lowered')
+    if name == 'recording.directory':
+        return directory_reason(value, recording_root(start_values))
+    return None
+
+
+def each_table_alone(values: Mapping[str, Any],
+                     changed: Iterable[str] = ()) -> Tuple[Mapping[str, Any], ...]:
+    """
+    Return the values to validate a friction table with, each list on its own.
+
+    SetParameters sets one parameter at a time, so a new table of another length is
+    inconsistent until its second list arrives. While the two lengths differ, each
+    list is checked with a partner of its own length (``friction_coefficient`` as mu,
+    0, 1, 2, ... rad/s as slip); the pair is checked at the next reset. A list that
+    no partner can fit (one entry, slips not rising, a value out of range) is refused,
+    and two lists set in one call are checked as the pair they are.
+
+    :param values: parameter name -> value with both ``FRICTION_TABLE`` keys.
+    :param changed: the names set in this call.
+    :return: ``(values,)`` when the lengths agree, else two variants to validate.
+    """
+    slip_key, mu_key = FRICTION_TABLE
+    slips, mus = tuple(values[slip_key] or ()), tuple(values[mu_key] or ())
+    if len(slips) == len(mus) or set(FRICTION_TABLE) <= set(changed):
+        return (values,)
+    mu0 = values['model.cone.friction_coefficient']
+    return ({**values, mu_key: (mu0,) * len(slips)},
+            {**values, slip_key: tuple(float(k) for k in range(len(mus)))})
 
 
 def model_mapping(values: Mapping[str, Any]) -> Dict[str, Any]:

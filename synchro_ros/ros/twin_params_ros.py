@@ -8,14 +8,16 @@ over declared defaults. A value rclpy refuses at declaration becomes one
 """
 
 import math
-from typing import Any, Dict
+from typing import Any, Collection, Dict, List, Optional, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+                              InvalidTopicNameException, ParameterException)
+from rclpy.expand_topic_name import expand_topic_name
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.validate_full_topic_name import validate_full_topic_name
 from synchro_ros import paths
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset, Preset
@@ -38,6 +40,50 @@ def _descriptor(name: str, default: Any, lo: Any, hi: Any, read_only: bool) -> P
     elif lo is not None and kind == ParameterType.PARAMETER_INTEGER:
         desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
     return desc
+
+
+def expand_topics(node: Node, topics: Sequence[str]) -> List[str]:
+    """
+    Return the absolute names of ``topics`` in the node's namespace, checked by rcl.
+
+    :param node: the node whose name and namespace expand relative and private names.
+    :param topics: topic names as given.
+    :return: the expanded names, in order.
+    :raises ConfigError: naming the first invalid name and what is wrong with it.
+    """
+    out = []
+    for topic in topics:
+        try:
+            full = expand_topic_name(topic, node.get_name(), node.get_namespace())
+            validate_full_topic_name(full)
+        except (ValueError, InvalidTopicNameException) as err:
+            why = str(err).splitlines()[0].split(' is invalid: ')[-1].split(', at /')[0]
+            raise ConfigError(f'recording.topics: {topic!r} is not a valid topic name '
+                              f'({why.removeprefix("Invalid topic name: ").rstrip(":")})'
+                              ) from None
+        out.append(full)
+    return out
+
+
+def topics_reason(node: Node, topics: Sequence[str],
+                  allowed: Optional[Collection[str]] = None) -> Optional[str]:
+    """
+    Check ``recording.topics``: valid names and, at run time, only ``allowed`` ones.
+
+    :param node: the twin node.
+    :param topics: the proposed topic names.
+    :param allowed: absolute names a run-time change may record; None for any.
+    :return: None if acceptable, else the reason.
+    """
+    try:
+        names = expand_topics(node, topics)
+    except ConfigError as err:
+        return str(err)
+    outside = [t for t, n in zip(topics, names) if allowed is not None and n not in allowed]
+    if outside:
+        return (f'recording.topics: {", ".join(outside)} not allowed at run time (only '
+                f"the twin's own topics, /diagnostics and those given at start)")
+    return None
 
 
 def _coerce_overrides(node: Node) -> None:
@@ -118,6 +164,16 @@ def declare_all(node: Node) -> Dict[str, Any]:
         reason = tp.check_node_value(p.name, values[p.name])
         if reason:
             raise ConfigError(f'parameter {reason}')
+    _check_start(node, values)
     values['_preset'] = preset
     values['_params_file'] = path if file_values else ''
     return values
+
+
+def _check_start(node: Node, values: Dict[str, Any]) -> None:
+    """Refuse start values that no run-time change could fix (topics, directory)."""
+    reason = topics_reason(node, values['recording.topics'])
+    reason = reason or tp.directory_reason(values['recording.directory'],
+                                           tp.recording_root(values))
+    if reason:
+        raise ConfigError(f'parameter {reason}')

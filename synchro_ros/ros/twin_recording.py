@@ -8,16 +8,29 @@ A recording error never stops the twin: it shows as ERROR in ``/diagnostics`` an
 the service response.
 """
 
-from typing import Callable, Optional
+import functools
+from typing import Any, Callable, Optional
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from std_srvs.srv import Trigger
-from synchro_ros.errors import SynchroError
+from synchro_ros.errors import ConfigError
 from synchro_ros.io import cdr, topic_qos, twin_session
 from synchro_ros.io.session_writer import session_metadata, WriterConfig
+from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.record_node import SessionRecorder
 from synchro_ros.ros.twin_state import mesh_angle, TwinState
+
+
+def _guarded(note: Callable) -> Callable:
+    """Wrap a ``note_*`` method (called from the tick): any error fails the recording."""
+    @functools.wraps(note)
+    def run(self: 'TwinRecording', *args: Any) -> None:
+        try:
+            note(self, *args)
+        except Exception as err:  # noqa: B902 - the tick must never see it
+            self._fail(err)
+    return run
 
 
 class TwinRecording:
@@ -38,6 +51,8 @@ class TwinRecording:
         self._run: Optional[tuple] = None   # (dt, knob, velocity), next step's start time
         self._own: dict = {}                # own topic kind -> absolute topic recorded
         self._error = ''
+        self._config_topic = twin_session.config_topic(state.fqn)
+        self._command_topic = twin_session.command_topic(state.fqn)
 
     @property
     def state(self) -> str:
@@ -62,15 +77,19 @@ class TwinRecording:
 
     def start(self) -> str:
         """
-        Start a session file (idempotent while recording).
+        Start a session file (idempotent while recording); never raises.
 
         :return: the file path, or the error message (state ``failed``).
         """
-        if self._recorder is not None and self._recorder.state == 'recording':
+        if self.active:
             return str(self._recorder.files[-1])
         values = self._twin.values
         self._error = ''
         try:
+            reason = tp.directory_reason(values['recording.directory'],
+                                         tp.recording_root(self._twin.start_values))
+            if reason:
+                raise ConfigError(reason)
             config = WriterConfig(directory=values['recording.directory'],
                                   compression=values['recording.compression'],
                                   max_loss_s=values['recording.max_loss_s'])
@@ -85,17 +104,29 @@ class TwinRecording:
                 metadata={'synchro_ros': self.metadata()}, time_source_ns=self._sim_time_ns)
             path = self._recorder.start()
             self._add_own_channels()
-            return str(path)
-        except SynchroError as err:
-            self._error = f'recording failed: {err}'
-            self._node.get_logger().error(self._error)
-            return self._error
+        except Exception as err:  # noqa: B902 - any failure ends the recording, not the twin
+            self._fail(err)
+        return self._error or str(path)
 
     @property
     def active(self) -> bool:
         """Return True while a session file is being written."""
-        return self._recorder is not None and self._recorder.state == 'recording'
+        return not self._error and self._recorder is not None and \
+            self._recorder.state == 'recording'
 
+    def _fail(self, err: BaseException) -> None:
+        """Stop recording after an error: logged, ERROR in ``<node>/recording``."""
+        text = str(err).strip().splitlines()
+        self._error = f'recording failed: {text[0] if text else type(err).__name__}'
+        self._node.get_logger().error(self._error)
+        self._run = None
+        if self._recorder is not None:
+            try:
+                self._recorder.stop()   # keep what was written, drop the subscriptions
+            except Exception:  # noqa: B902 - already failed; the first error is reported
+                pass
+
+    @_guarded
     def note_config(self) -> None:
         """Write the model configuration in force (at start of recording and every reset)."""
         if not self.active:
@@ -106,6 +137,7 @@ class TwinRecording:
             twin.model_params, twin.initial, mesh_angle(twin.values), twin.values['seed'],
             twin.values['actuation.mode'], twin.model_epoch_ns * 1e-9))
 
+    @_guarded
     def note_step(self, t_start_s: float, dt_s: float, knob_force_n: float,
                   sleeve_velocity_m_s: float) -> None:
         """
@@ -142,18 +174,21 @@ class TwinRecording:
         return {'joint_states': resolve('joint_states'), 'phase': resolve('phase'),
                 'shift_report': resolve('shift_report')}
 
+    @_guarded
     def note_joints(self, data: bytes) -> None:
         """Write the twin's joint_states message: the CDR bytes it published."""
         topic = self._own.get('joint_states')
         if topic:
             self._write(topic, data)
 
+    @_guarded
     def note_phase(self, name: str) -> None:
         """Write the twin's phase message as it publishes it."""
         topic = self._own.get('phase')
         if topic and self.active:
             self._write(topic, cdr.encode_string(name))
 
+    @_guarded
     def note_report(self, level: int, name: str, message: str, hardware_id: str,
                     items: list) -> None:
         """Write the twin's shift_report message as it publishes it."""
@@ -173,9 +208,6 @@ class TwinRecording:
             self._recorder.add_own_channel(topic, *own_qos[name])
         # What a latched subscription would have received first: the phase in force.
         self.note_phase(self._twin.sync.phase.public_name)
-        fqn = self._twin.fqn
-        self._config_topic = twin_session.config_topic(fqn)
-        self._command_topic = twin_session.command_topic(fqn)
         self._recorder.add_own_channel(self._config_topic, twin_session.CONFIG_TYPE,
                                        twin_session.CONFIG_QOS)
         self._recorder.add_own_channel(self._command_topic, twin_session.COMMAND_TYPE,
@@ -186,20 +218,29 @@ class TwinRecording:
             self.note_config()
 
     def _write(self, topic: str, data: bytes) -> None:
-        # A write error fails the recorder (state 'failed', logged); the twin goes on.
+        # A write error fails the recording (state 'failed', logged); the twin goes on.
         if self.active:
-            self._recorder.write_own(topic, data, self._sim_time_ns())
+            try:
+                self._recorder.write_own(topic, data, self._sim_time_ns())
+            except Exception as err:  # noqa: B902 - the tick must never see it
+                self._fail(err)
 
     def stop(self) -> str:
         """
-        Finish the session file (idempotent).
+        Finish the session file (idempotent); never raises.
 
         :return: the files written, space separated, or a reason.
         """
         if self._recorder is None:
             return 'not recording'
-        self._note_end()
-        files = self._recorder.stop()
+        if self._error:
+            return self._error
+        try:
+            self._note_end()
+            files = self._recorder.stop()
+        except Exception as err:  # noqa: B902 - reported, the twin goes on
+            self._fail(err)
+            return self._error
         if self._recorder.state == 'failed':
             return f'recording failed: {self._recorder.error}'
         return ' '.join(str(f) for f in files)
