@@ -32,6 +32,10 @@ class RealTimeScheduler:
     than one step due is an overrun, steps beyond ``max_steps`` are dropped (the
     simulation then lags the wall clock, and the anchor moves so it never spirals).
 
+    ``max_steps`` is ``max_catchup_s`` of simulated time whatever the factor, or the
+    steps of one tick at the factor if more (the stepping loop ticks once per wall
+    period ``period_s``, so a tick is due ``real_time_factor`` steps).
+
     :param period_s: simulated time per step [s].
     :param real_time_factor: simulated seconds per wall second (> 0).
     :param max_catchup_s: most simulated time made up in one call [s].
@@ -45,7 +49,8 @@ class RealTimeScheduler:
             raise ValueError(f'real_time_factor = {real_time_factor!r} must be positive')
         self.period_s = period_s
         self.real_time_factor = real_time_factor
-        self.max_steps = max(1, int(max_catchup_s * real_time_factor / period_s))
+        self.max_steps = max(1, math.ceil(real_time_factor - 1e-9),
+                             int(max_catchup_s / period_s + 1e-9))
         self.overruns = 0
         self.dropped_steps = 0
         self._wall0: Optional[float] = None
@@ -89,6 +94,75 @@ class RealTimeScheduler:
         self._steps += n
         return n
 
+    def give_back(self, steps: int) -> None:
+        """
+        Return ``steps`` of the last :meth:`due` not taken (a tick out of its budget).
+
+        They are due again at the next call, within the ``max_steps`` cap.
+
+        :param steps: the steps not taken.
+        """
+        self._steps -= steps
+
+
+class HandOffLock:
+    """
+    A reentrant lock that the stepping thread hands to a waiting thread between steps.
+
+    Python's locks are not fair: a thread that releases a lock and takes it again at
+    once (the stepping thread between model steps) keeps it, and the waiting executor
+    starves. A thread that wants the lock registers as waiting; the holder calls
+    :meth:`hand_off` between steps, which, if someone waits, releases the lock, lets
+    the waiter take it (sleeping, so the waiter also gets the GIL) and takes it back
+    once the waiter is done. Use as ``with lock:``.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.RLock()
+        self._count = threading.Lock()
+        self.waiting = 0    # threads blocked in acquire (read without a lock: an int)
+
+    def acquire(self) -> None:
+        """Take the lock, registered as waiting until it is held."""
+        if self._lock.acquire(blocking=False):
+            return
+        with self._count:
+            self.waiting += 1
+        try:
+            self._lock.acquire()
+        finally:
+            with self._count:
+                self.waiting -= 1
+
+    def release(self) -> None:
+        """Release the lock (once per acquire)."""
+        self._lock.release()
+
+    def __enter__(self) -> 'HandOffLock':
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._lock.release()
+
+    def hand_off(self, timeout_s: float = 0.05) -> bool:
+        """
+        Let a waiting thread run under the lock, then take it back (holder only).
+
+        :param timeout_s: longest wait for the waiter to take the lock [s].
+        :return: True if a thread was waiting.
+        """
+        if not self.waiting:
+            return False
+        self._lock.release()
+        try:
+            deadline = time.monotonic() + timeout_s
+            while self.waiting and time.monotonic() < deadline:
+                time.sleep(5e-5)    # releases the GIL: the waiter runs
+        finally:
+            self._lock.acquire()
+        return True
+
 
 class StepLoop:
     """
@@ -126,6 +200,11 @@ class StepLoop:
     def running(self) -> bool:
         """Return True while the thread runs."""
         return self._thread.is_alive()
+
+    @property
+    def stopping(self) -> bool:
+        """Return True once :meth:`stop` was called (a long tick should end early)."""
+        return self._stop.is_set()
 
     def stop(self, timeout_s: float = 5.0) -> None:
         """

@@ -52,6 +52,7 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT)
 FAST_PERIOD_S = 0.005   # real_time_factor 0: tick period ...
 FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick (the rest: executor)
+TICK_BUDGET = 0.8       # wall time stepping per tick / period; steps left are due again
 REPORT_LEVEL = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
                 'ERROR': DiagnosticStatus.ERROR}
 USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--ros-args '
@@ -73,7 +74,7 @@ class TwinNode(TwinControl, Node):
         super().__init__(node_name, **kwargs)
         # The tick runs in its own thread; every executor callback that touches the
         # twin's state takes this lock too (see locked()).
-        self.lock = threading.RLock()
+        self.lock = core.HandOffLock()
         self.failure: Optional[BaseException] = None
         self.values = declare_all(self)
         self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
@@ -224,16 +225,20 @@ class TwinNode(TwinControl, Node):
         command = self._command
         if (force, velocity) != (command.knob_force_n, command.sleeve_velocity_m_s):
             command = self._command = Command(knob_force_n=force, sleeve_velocity_m_s=velocity)
-        if self.scheduler is None:
-            deadline = now + FAST_BUDGET_S
-            while self.sync.status == 'running' and self._now_s() < deadline:
-                self._advance(command)
-        else:
-            for _ in range(self.scheduler.due(now)):
-                if self.sync.status != 'running':
-                    break
-                self._advance(command)
-            dropped = self.scheduler.dropped_steps
+        # Steps until those due are taken or the wall-time budget is spent (at least
+        # one); the lock is handed to the executor between model steps (_advance).
+        sched = self.scheduler
+        due = -1 if sched is None else sched.due(now)   # -1: as many as the budget allows
+        deadline = now + (FAST_BUDGET_S if sched is None else TICK_BUDGET * self._loop.period_s)
+        taken = 0
+        while taken != due and (taken == 0 or self._now_s() < deadline):
+            if not (self._may_step(sched) and self._advance(command)):
+                break
+            taken += 1
+        if sched is not None:
+            if taken < due:
+                sched.give_back(due - taken)
+            dropped = sched.dropped_steps
             if dropped > self._last_dropped:
                 self.get_logger().warning(
                     f'stepping fell behind the wall clock: {dropped} steps dropped so far',
@@ -242,15 +247,25 @@ class TwinNode(TwinControl, Node):
         self.meter.add(now, self.sim_ns * 1e-9)
         self._publish_clock()
 
-    def _advance(self, command: Command) -> None:
-        """Step the model by one publish period and publish the result."""
-        dt = self.period_ns * 1e-9 / self.substeps
+    def _may_step(self, sched: Optional[core.RealTimeScheduler]) -> bool:
+        # Nothing changed under the tick while it handed the lock off.
+        return (self.sync.status == 'running' and not self.paused
+                and sched is self.scheduler and not self._loop.stopping)
+
+    def _advance(self, command: Command) -> bool:
+        """Step the model by one publish period and publish; False if cut short."""
+        period_ns, substeps, sync, lock = self.period_ns, self.substeps, self.sync, self.lock
+        dt = period_ns * 1e-9 / substeps
         recording = self.recording.active
-        for _ in range(self.substeps):
+        for _ in range(substeps):
+            if lock.waiting and lock.hand_off():
+                if self.sync is not sync or self._loop.stopping:
+                    return False    # reset or stopped meanwhile: the rest is void
+                recording = self.recording.active
             if recording:
-                self.recording.note_step(self.model_epoch_ns * 1e-9 + self.sync.t, dt,
+                self.recording.note_step(self.model_epoch_ns * 1e-9 + sync.t, dt,
                                          command.knob_force_n, command.sleeve_velocity_m_s)
-            result = self.sync.step(dt, command)
+            result = sync.step(dt, command)
             for event in result.events:
                 self.get_logger().debug(
                     f'{event.time_s:.6f} s: {event.from_phase.public_name} -> '
@@ -261,13 +276,14 @@ class TwinNode(TwinControl, Node):
             if result.status != 'running':
                 self.get_logger().error(f'model failed: {result.message}; call ~/reset')
                 break
-        self.sim_ns += self.period_ns
+        self.sim_ns += period_ns
         # Published as exact CDR bytes (io.cdr): 2-3 us to encode, against some 50 us for
         # rclpy's conversion of a JointState; the session records the same bytes.
         data = core.encode_joints(self.sim_ns, result.state, result.forces)
         self.pub_joints.publish(data)
         if recording:
             self.recording.note_joints(data)
+        return True
 
     def _publish_clock(self) -> None:
         if self.pub_clock is not None:

@@ -1,0 +1,108 @@
+"""
+synchro_twin under parameters that ask more than the machine can do, and hostile time.
+
+The twin in a subprocess (as in test_twin_graph), probed from this process.
+"""
+
+import os
+import signal
+import threading
+import time
+
+from std_srvs.srv import SetBool
+from synchro_ros.ros import twin_core as core
+from test_twin_graph import DISCOVERY_S, Probe, start_twin, stop_twin
+
+
+def test_catch_up_is_capped_in_simulated_time_whatever_the_factor() -> None:
+    s = core.RealTimeScheduler(0.0005, 100.0)   # 2 kHz at factor 100
+    assert s.max_steps == 200                   # 0.1 s simulated, not 0.1 s x 100
+    s.start(0.0)
+    assert s.due(1.0) == 200                    # a 1 s stall: 100 s simulated were due
+    assert s.dropped_steps == 200_000 - 200
+    # A tick is due factor steps (one wall period): the cap never forbids the factor.
+    assert core.RealTimeScheduler(0.002, 100.0).max_steps == 100
+
+
+def test_steps_given_back_are_due_again() -> None:
+    s = core.RealTimeScheduler(0.001, 1.0)
+    s.start(0.0)
+    assert s.due(0.0051) == 5
+    s.give_back(3)                              # the tick's budget ran out after 2
+    assert s.due(0.0055) == 3 and s.dropped_steps == 0
+
+
+def test_the_holder_hands_the_lock_to_a_waiter_between_steps() -> None:
+    lock, stop, waits = core.HandOffLock(), threading.Event(), []
+
+    def stepping() -> None:
+        with lock:
+            while not stop.is_set():
+                end = time.monotonic() + 1e-4
+                while time.monotonic() < end:   # a 0.1 ms model step, GIL held
+                    pass
+                lock.hand_off()
+
+    thread = threading.Thread(target=stepping)
+    thread.start()
+    try:
+        for _ in range(20):
+            time.sleep(0.01)
+            t0 = time.monotonic()
+            with lock:
+                waits.append(time.monotonic() - t0)
+    finally:
+        stop.set()
+        thread.join()
+    # A plain lock would stay with the stepping thread for the whole loop.
+    assert max(waits) < 0.1, waits
+
+
+def timed_call(probe: Probe, name: str, request) -> tuple:
+    """Call a twin service once discovered; return (response, seconds to the answer)."""
+    client = probe.node.create_client(SetBool, f'{probe.ns}/synchro_twin/{name}')
+    assert client.wait_for_service(timeout_sec=DISCOVERY_S)
+    t0 = time.monotonic()
+    future = client.call_async(request)
+    probe.executor.spin_until_future_complete(future, timeout_sec=30.0)
+    return future.result(), time.monotonic() - t0
+
+
+def sigterm_seconds(proc) -> float:
+    """SIGTERM the twin; return the seconds until it exited (at most 30)."""
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGTERM)
+    proc.wait(timeout=30)
+    return time.monotonic() - t0
+
+
+def test_expensive_steps_at_factor_100_leave_services_diagnostics_and_stop() -> None:
+    # The reproducer of issue 11: 50 model steps of 10 us per 0.5 ms publish period at
+    # factor 100 ask ~100x what a core can step. Before the wall-time budget each tick
+    # held the lock for up to 10 s: services timed out at 30 s, /diagnostics was silent
+    # for > 15 s and SIGTERM took 46-80 s.
+    proc = start_twin('/trt1', 'real_time_factor:=100.0', 'publish_rate_hz:=2000.0',
+                      'physics.max_step_s:=0.00001')
+    probe = Probe('/trt1')
+    try:
+        probe.wait_ready()
+        for data in (True, False):
+            response, answer_s = timed_call(probe, 'pause', SetBool.Request(data=data))
+            assert response is not None and response.success, answer_s
+            assert answer_s < 3.0, f'~/pause answered in {answer_s:.2f} s'
+        seen = len(probe.diagnostics)
+        t0 = time.monotonic()
+        assert probe.spin_until(lambda: len(probe.diagnostics) >= seen + 2, 6.0), \
+            f'{len(probe.diagnostics) - seen} /diagnostics in {time.monotonic() - t0:.1f} s'
+        diag = probe.diag()
+        assert int(diag['dropped_steps']) > 0, diag     # it could not keep up, and says so
+        assert float(diag['real_time_factor_achieved']) < 100.0, diag
+        stop_s = sigterm_seconds(proc)
+        assert proc.returncode == 0, stop_twin(proc)
+        print(f'~/pause answered in {answer_s:.3f} s; SIGTERM to exit {stop_s:.3f} s; '
+              f'dropped_steps {diag["dropped_steps"]}, achieved factor '
+              f'{diag["real_time_factor_achieved"]}')
+        assert stop_s <= 2.0, f'SIGTERM took {stop_s:.2f} s'
+    finally:
+        probe.close()
+        print(stop_twin(proc))
