@@ -5,10 +5,14 @@ The twin in a subprocess (as in test_twin_graph), probed from this process.
 """
 
 import os
+import pathlib
 import signal
 import threading
 import time
 
+from builtin_interfaces.msg import Time
+from mcap.reader import make_reader
+from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
 from synchro_ros.ros import twin_core as core
 from test_twin_graph import DISCOVERY_S, Probe, start_twin, stop_twin
@@ -56,6 +60,20 @@ def test_the_holder_hands_the_lock_to_a_waiter_between_steps() -> None:
         thread.join()
     # A plain lock would stay with the stepping thread for the whole loop.
     assert max(waits) < 0.1, waits
+
+
+def test_sane_clock_ignores_steps_back_and_jumps_and_follows_the_rest() -> None:
+    raw, steady = [0], [0]
+    clock = core.SaneClock(lambda: raw[0], max_jump_ns=10_000_000_000,
+                           steady_ns=lambda: steady[0])
+    readings = []
+    for r, s in ((0, 0), (2**31 * 10**9, 1000), (0, 2000), (1000, 3000),   # jump, back
+                 (30 * 10**9, 30 * 10**9),      # 30 s later on the steady clock too: no jump
+                 (31 * 10**9, 30 * 10**9)):     # 1 s forward, none steady: under the bound
+        raw[0], steady[0] = r, s
+        readings.append(clock())
+    assert readings == [0, 0, 0, 1000, 30 * 10**9, 31 * 10**9]
+    assert clock.jumps_ignored == 2
 
 
 def timed_call(probe: Probe, name: str, request) -> tuple:
@@ -106,3 +124,37 @@ def test_expensive_steps_at_factor_100_leave_services_diagnostics_and_stop() -> 
     finally:
         probe.close()
         print(stop_twin(proc))
+
+
+def test_a_peer_clock_jumping_back_and_forth_never_reaches_session_log_times(
+        tmp_path: pathlib.Path) -> None:
+    # The reproducer of issue 11 (a peer drives the twin's use_sim_time clock between 0
+    # and 2^31 s) with use_sim_time set at start: the twin may refuse the run-time
+    # change, and the filter must hold either way. Before it the session spanned 68 years.
+    proc = start_twin('/trt2', 'use_sim_time:=true', 'recording.enabled:=true',
+                      f'recording.directory:={tmp_path}', 'publish_rate_hz:=100')
+    probe = Probe('/trt2')
+    clock = probe.node.create_publisher(Clock, '/clock', 10)
+    try:
+        probe.wait_ready()
+        for k in range(300):                # 3 s at 100 Hz, each message a 2^31 s jump
+            sec = 2**31 - 1 if k % 2 else 0
+            clock.publish(Clock(clock=Time(sec=sec)))
+            probe.spin_for(0.01)
+        assert probe.spin_until(lambda: int(probe.diag()['clock_jumps_ignored']) > 100, 3.0), \
+            probe.diag()
+    finally:
+        probe.close()
+        out = stop_twin(proc)
+    assert proc.returncode == 0, out
+    files = sorted(tmp_path.glob('*.mcap'))
+    assert files, out
+    log_times = []
+    for path in files:
+        with open(path, 'rb') as stream:
+            log_times += [m.log_time for _, _, m in
+                          make_reader(stream).iter_messages(log_time_order=False)]
+    assert len(log_times) > 100
+    span_s = (max(log_times) - min(log_times)) * 1e-9
+    assert span_s < 60.0, f'session log times span {span_s:.0f} s'
+    assert log_times == sorted(log_times)       # in file order too: never backwards

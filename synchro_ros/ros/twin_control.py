@@ -135,6 +135,7 @@ class TwinControl:
             'commands_received': str(self.commands.received),
             'commands_rejected': str(self.commands.rejected),
             'command_timeouts': str(self.commands.timeouts),
+            'clock_jumps_ignored': str(self.log_clock.jumps_ignored),
             'knob_force_n': repr(self.commands.knob_force_n),
             'sleeve_velocity_m_s': repr(self.commands.sleeve_velocity_m_s),
             'paused': 'true' if self.paused else 'false',

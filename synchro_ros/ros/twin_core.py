@@ -164,6 +164,46 @@ class HandOffLock:
         return True
 
 
+class SaneClock:
+    """
+    Pass a time source on, ignoring its steps backwards and its jumps forward.
+
+    The log time of a session comes from a clock a peer can drive (``use_sim_time``
+    and ``/clock``). Each reading is compared with the previous one: a step backwards,
+    or one forward by more than ``max_jump_ns`` beyond the steady clock's advance
+    since (so a wall clock read after a long pause is no jump), is counted in
+    :attr:`jumps_ignored` and not followed, while what the source does after it is
+    (an offset absorbs the jump). The result never goes backwards. Thread-safe (the
+    stepping thread and the executor both read it).
+
+    :param source: the raw time source [ns].
+    :param max_jump_ns: the largest forward step beyond the steady clock's [ns].
+    :param steady_ns: the steady clock [ns].
+    """
+
+    def __init__(self, source: Callable[[], int], max_jump_ns: int,
+                 steady_ns: Callable[[], int] = time.monotonic_ns) -> None:
+        self._source = source
+        self._steady_ns = steady_ns
+        self.max_jump_ns = max_jump_ns
+        self.jumps_ignored = 0
+        self._lock = threading.Lock()
+        self._last: Optional[Tuple[int, int]] = None    # (raw, steady) of the last reading
+        self._offset = 0                                # result - raw
+
+    def __call__(self) -> int:
+        """Return the filtered time [ns]."""
+        with self._lock:    # read inside: two readers must not cross
+            raw, steady = self._source(), self._steady_ns()
+            if self._last is not None:
+                step = raw - self._last[0]
+                if step < 0 or step - (steady - self._last[1]) > self.max_jump_ns:
+                    self.jumps_ignored += 1
+                    self._offset -= step
+            self._last = (raw, steady)
+            return raw + self._offset
+
+
 class StepLoop:
     """
     Call ``tick`` once per period of the steady clock, in a thread of its own.

@@ -106,8 +106,12 @@ class TwinNode(TwinControl, Node):
         self.add_post_set_parameters_callback(self.locked(self._after_set_parameters))
         # log_time is the ROS time of reception: simulation time when the twin is the
         # clock, the node's clock otherwise.
-        self.recording = TwinRecording(
-            self, (lambda: self.sim_ns) if self.values['clock.publish'] else self._ros_now_ns)
+        # Filtered (core.SaneClock): a peer's /clock cannot move session times backwards
+        # or jump them.
+        self.log_clock = core.SaneClock(
+            (lambda: self.sim_ns) if self.values['clock.publish'] else self._ros_now_ns,
+            round(self.values['clock.max_jump_s'] * 1e9))
+        self.recording = TwinRecording(self, self.log_clock)
         self._publish_phase(self.sync.phase)
         self.get_logger().info(
             f'{preset.name} twin at {self.values["publish_rate_hz"]:g} Hz, real-time factor '

@@ -69,6 +69,9 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               'simulation seconds per wall second; 0 = as fast as possible'),
     NodeParam('clock.publish', False, '-', None, None,
               'publish /clock (the twin becomes the time source)', applies=START),
+    NodeParam('clock.max_jump_s', 10.0, 's', 1e-3, 1e6,
+              'session log times ignore a clock step backwards or forward by more than '
+              'this', applies=START),
     NodeParam('command_timeout_s', 0.5, 's', 0.0, 3600.0,
               'command falls back to zero when none arrived for this long; 0 = never'),
     NodeParam('command.max_knob_force_n', 1000.0, 'N', 1.0, 1e5,
