@@ -230,12 +230,14 @@ class TwinNode(TwinControl, Node):
         if (force, velocity) != (command.knob_force_n, command.sleeve_velocity_m_s):
             command = self._command = Command(knob_force_n=force, sleeve_velocity_m_s=velocity)
         # Steps until those due are taken or the wall-time budget is spent (at least
-        # one); the lock is handed to the executor between model steps (_advance).
+        # one); the lock is handed to a waiting executor callback between publish steps,
+        # and between model steps when one publish step outlasts a period (_advance).
         sched = self.scheduler
         due = -1 if sched is None else sched.due(now)   # -1: as many as the budget allows
         deadline = now + (FAST_BUDGET_S if sched is None else TICK_BUDGET * self._loop.period_s)
         taken = 0
         while taken != due and (taken == 0 or self._now_s() < deadline):
+            self.lock.hand_off()
             if not (self._may_step(sched) and self._advance(command)):
                 break
             taken += 1
@@ -261,8 +263,10 @@ class TwinNode(TwinControl, Node):
         period_ns, substeps, sync, lock = self.period_ns, self.substeps, self.sync, self.lock
         dt = period_ns * 1e-9 / substeps
         recording = self.recording.active
+        # Between model steps only when this publish step outlasts a period.
+        late_s = self._now_s() + self._loop.period_s
         for _ in range(substeps):
-            if lock.waiting and lock.hand_off():
+            if lock.waiting and self._now_s() > late_s and lock.hand_off():
                 if self.sync is not sync or self._loop.stopping:
                     return False    # reset or stopped meanwhile: the rest is void
                 recording = self.recording.active
