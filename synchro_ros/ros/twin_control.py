@@ -182,6 +182,7 @@ class TwinControl:
             'commands_received': str(twin.commands.received),
             'commands_rejected': str(twin.commands.rejected),
             'command_timeouts': str(twin.commands.timeouts),
+            'clock_jumps_ignored': str(twin.log_clock.jumps_ignored if twin.log_clock else 0),
             'knob_force_n': repr(twin.commands.knob_force_n),
             'sleeve_velocity_m_s': repr(twin.commands.sleeve_velocity_m_s),
             'paused': 'true' if twin.paused else 'false',

@@ -44,6 +44,7 @@ from synchro_ros.ros.twin_state import TwinState
 
 FAST_PERIOD_S = 0.005   # real_time_factor 0: tick period ...
 FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick (the rest: executor)
+TICK_BUDGET = 0.8       # wall time stepping per tick / period; steps left are due again
 USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--ros-args '
          '-p NAME:=VALUE ... -r __ns:=/NAMESPACE --params-file FILE]\n'
          '--namespaces runs one twin per namespace in this process (one executor).\n'
@@ -81,9 +82,12 @@ class TwinNode(Node):
         self._schedule()
         # log_time is the ROS time of reception: simulation time when the twin is the
         # clock, the node's clock otherwise.
-        self.recording = TwinRecording(
-            self, self.state,
-            (lambda: self.state.sim_ns) if values['clock.publish'] else self._ros_now_ns)
+        # Filtered (core.SaneClock): a peer's /clock cannot move session times backwards
+        # or jump them.
+        self.state.log_clock = core.SaneClock(
+            (lambda: self.state.sim_ns) if values['clock.publish'] else self._ros_now_ns,
+            round(values['clock.max_jump_s'] * 1e9))
+        self.recording = TwinRecording(self, self.state, self.state.log_clock)
         self.control = TwinControl(self.state, self.recording, self._publish_phase,
                                    self._schedule, self._now_s, self._topics_reason,
                                    self.get_logger())
@@ -237,17 +241,22 @@ class TwinNode(Node):
         command = self._command
         if (force, velocity) != (command.knob_force_n, command.sleeve_velocity_m_s):
             command = self._command = Command(knob_force_n=force, sleeve_velocity_m_s=velocity)
-        scheduler = twin.scheduler
-        if scheduler is None:
-            deadline = now + FAST_BUDGET_S
-            while twin.sync.status == 'running' and self._now_s() < deadline:
-                self._advance(command)
-        else:
-            for _ in range(scheduler.due(now)):
-                if twin.sync.status != 'running':
-                    break
-                self._advance(command)
-            dropped = scheduler.dropped_steps
+        # Steps until those due are taken or the wall-time budget is spent (at least
+        # one); the lock is handed to a waiting executor callback between publish steps,
+        # and between model steps when one publish step outlasts a period (_advance).
+        sched = twin.scheduler
+        due = -1 if sched is None else sched.due(now)   # -1: as many as the budget allows
+        deadline = now + (FAST_BUDGET_S if sched is None else TICK_BUDGET * self._loop.period_s)
+        taken = 0
+        while taken != due and (taken == 0 or self._now_s() < deadline):
+            twin.lock.hand_off()
+            if not (self._may_step(sched) and self._advance(command)):
+                break
+            taken += 1
+        if sched is not None:
+            if taken < due:
+                sched.give_back(due - taken)
+            dropped = sched.dropped_steps
             if dropped > self._last_dropped:
                 self.get_logger().warning(
                     f'stepping fell behind the wall clock: {dropped} steps dropped so far',
@@ -256,13 +265,25 @@ class TwinNode(Node):
         twin.meter.add(now, twin.sim_ns * 1e-9)
         self._publish_clock()
 
-    def _advance(self, command: Command) -> None:
-        """Step the model by one publish period and publish the result."""
+    def _may_step(self, sched: Optional[core.RealTimeScheduler]) -> bool:
+        # Nothing changed under the tick while it handed the lock off.
         twin = self.state
-        sync, recording = twin.sync, self.recording
-        dt = twin.period_ns * 1e-9 / twin.substeps
+        return (twin.sync.status == 'running' and not twin.paused
+                and sched is twin.scheduler and not self._loop.stopping)
+
+    def _advance(self, command: Command) -> bool:
+        """Step the model by one publish period and publish; False if cut short."""
+        twin, recording = self.state, self.recording
+        period_ns, substeps, sync, lock = twin.period_ns, twin.substeps, twin.sync, twin.lock
+        dt = period_ns * 1e-9 / substeps
         active = recording.active
-        for _ in range(twin.substeps):
+        # Between model steps only when this publish step outlasts a period.
+        late_s = self._now_s() + self._loop.period_s
+        for _ in range(substeps):
+            if lock.waiting and self._now_s() > late_s and lock.hand_off():
+                if twin.sync is not sync or self._loop.stopping:
+                    return False    # reset or stopped meanwhile: the rest is void
+                active = recording.active
             if active:
                 recording.note_step(twin.model_epoch_ns * 1e-9 + sync.t, dt,
                                     command.knob_force_n, command.sleeve_velocity_m_s)
@@ -277,13 +298,14 @@ class TwinNode(Node):
             if result.status != 'running':
                 self.get_logger().error(f'model failed: {result.message}; call ~/reset')
                 break
-        twin.sim_ns += twin.period_ns
+        twin.sim_ns += period_ns
         # Published as exact CDR bytes (io.cdr): 2-3 us to encode, against some 50 us for
         # rclpy's conversion of a JointState; the session records the same bytes.
         data = encode_joints(twin.sim_ns, result.state, result.forces)
         self.pub_joints.publish(data)
         if active:
             recording.note_joints(data)
+        return True
 
     def _publish_clock(self) -> None:
         if self.pub_clock is not None:

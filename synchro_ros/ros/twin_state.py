@@ -9,13 +9,13 @@ write one :class:`TwinState`, always under its :attr:`TwinState.lock`.
 
 from dataclasses import dataclass, field
 import math
-import threading
 from typing import Any, Dict, Mapping, Optional, Tuple
 
 from synchro_ros.errors import ConfigError
 from synchro_ros.model import InitialState, Synchronizer, SynchroParams
 from synchro_ros.ros import twin_params as tp
-from synchro_ros.ros.twin_core import CommandFilter, RateMeter, RealTimeScheduler
+from synchro_ros.ros.twin_core import (CommandFilter, HandOffLock, RateMeter, RealTimeScheduler,
+                                       SaneClock)
 
 
 def mesh_angle(values: Mapping[str, Any]) -> Optional[float]:
@@ -66,7 +66,7 @@ class TwinState:
     sync: Synchronizer
     # The tick runs in its own thread; every executor callback that touches the state
     # takes this lock too.
-    lock: threading.RLock = field(default_factory=threading.RLock)
+    lock: HandOffLock = field(default_factory=HandOffLock)
     commands: CommandFilter = field(default_factory=CommandFilter)
     meter: RateMeter = field(default_factory=lambda: RateMeter(1.0))
     scheduler: Optional[RealTimeScheduler] = None   # None: as fast as possible
@@ -82,6 +82,7 @@ class TwinState:
     last_report_summary: str = ''
     failure: Optional[BaseException] = None
     use_sim_time: bool = False        # the node's ROS time follows /clock
+    log_clock: Optional[SaneClock] = None   # session log times (filtered), set by the node
 
     @classmethod
     def from_values(cls, fqn: str, values: Dict[str, Any]) -> 'TwinState':
