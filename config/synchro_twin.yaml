@@ -7,20 +7,21 @@ synchro_twin:
     publish_rate_hz: 500.0        # joint_states rate; one fixed step per period [Hz]
     physics:
       max_step_s: 0.002           # longest model step per call [s]
-    real_time_factor: 1.0         # 1 = wall clock, 0 = as fast as possible
+    real_time_factor: 1.0         # 1 = wall clock, 0 = as fast as possible, else >= 0.01
     clock:
       publish: false              # true: publish /clock (the twin is the time source)
     command_timeout_s: 0.5        # a command older than this falls back to zero [s]
     command:
-      max_knob_force_n: 1000.0    # larger |shift_force| is rejected [N]
-      max_sleeve_velocity_m_s: 1.0  # larger |sleeve_velocity| is rejected [m/s]
+      max_knob_force_n: 1000.0    # larger |shift_force| is rejected [N]; at run time only lowered
+      max_sleeve_velocity_m_s: 1.0  # larger |sleeve_velocity| is rejected [m/s]; ditto
     actuation:
       mode: force                 # force | velocity
     mesh_angle_rad: .nan          # NaN = drawn from the seeded generator
     seed: 0
     recording:
       enabled: false
-      directory: .
+      directory: .                # at run time only under root
+      root: ''                    # read-only; empty = directory at start
       topics: [joint_states, phase, shift_report, shift_force, sleeve_velocity, /diagnostics]
       compression: zstd
       max_loss_s: 1.0             # a crash loses at most this much of the session [s]
