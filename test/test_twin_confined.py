@@ -161,6 +161,22 @@ def test_any_error_while_recording_fails_the_recording_not_the_twin(ctx, tmp_pat
         node.destroy_node()
 
 
+def test_an_error_finishing_the_file_is_reported_and_close_goes_on(ctx, tmp_path) -> None:
+    node = make_twin(ctx, **{'recording.directory': str(tmp_path), 'recording.enabled': True})
+    try:
+        def broken():
+            raise ValueError('injected in stop')
+
+        with node.state.lock:
+            node.recording._recorder.stop = broken
+        response = call(ctx, node, 'stop_recording')
+        assert not response.success and 'injected in stop' in response.message
+        assert node.recording.state == 'failed' and stepping_on(node)
+        node.close()                                 # idempotent, never raises
+    finally:
+        node.destroy_node()
+
+
 # ------------------------------------------------ run-time confinement (#11.4)
 def test_use_sim_time_is_read_only_after_start(ctx) -> None:
     node = make_twin(ctx)
