@@ -11,6 +11,7 @@ from collections import deque
 from dataclasses import dataclass
 import gc
 import math
+import os
 import threading
 import time
 from typing import Callable, List, Optional, Tuple
@@ -375,6 +376,53 @@ class CommandFilter:
         """Drop the held command (at reset)."""
         self.knob_force_n = self.sleeve_velocity_m_s = 0.0
         self._force_at = self._velocity_at = None
+
+
+def parse_args(extra: List[str]) -> Tuple[Optional[List[str]], bool]:
+    """
+    Return the namespaces (see :func:`parse_namespaces`) and ``--allow-duplicate``.
+
+    :param extra: the non-ROS arguments.
+    :raises ValueError: for anything else.
+    """
+    allow = '--allow-duplicate' in extra
+    return parse_namespaces([a for a in extra if a != '--allow-duplicate']), allow
+
+
+class DuplicateCheck:
+    """
+    Find other nodes with the fully qualified names of ours during a discovery window.
+
+    Two twins of one name in one namespace both run and answer each other's commands,
+    pauses and services; the one starting second refuses to run.
+
+    :param fqns: our nodes' fully qualified names.
+    :param window_s: how long after start to look [s].
+    """
+
+    def __init__(self, fqns: List[str], window_s: float = 1.0) -> None:
+        self.fqns = list(fqns)
+        self._end = time.monotonic() + window_s
+
+    @property
+    def expired(self) -> bool:
+        """Return True once the window has passed."""
+        return time.monotonic() >= self._end
+
+    def found(self, graph: List[Tuple[str, str]]) -> str:
+        """
+        Return a one-line refusal if a name of ours is on ``graph`` twice, else ''.
+
+        :param graph: (name, namespace) of every node discovered, ours included.
+        """
+        names = [ns.rstrip('/') + '/' + name for name, ns in graph]
+        twice = [fqn for fqn in self.fqns if names.count(fqn) > 1]
+        if not twice:
+            return ''
+        return (f'another node named {twice[0]} is already on the graph (ROS_DOMAIN_ID '
+                f'{os.environ.get("ROS_DOMAIN_ID", "0")}): two twins of one name share every '
+                'command, pause and service; start this one in another namespace '
+                '(--ros-args -r __ns:=/NS) or pass --allow-duplicate')
 
 
 def parse_namespaces(extra: List[str]) -> Optional[List[str]]:

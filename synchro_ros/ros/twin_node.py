@@ -53,11 +53,14 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 FAST_PERIOD_S = 0.005   # real_time_factor 0: tick period ...
 FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick (the rest: executor)
 TICK_BUDGET = 0.8       # wall time stepping per tick / period; steps left are due again
+DUPLICATE_WINDOW_S = 4.0   # discovery time for a twin of the same name (FastDDS: 0.2-3 s)
 REPORT_LEVEL = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
                 'ERROR': DiagnosticStatus.ERROR}
-USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--ros-args '
+USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--allow-duplicate] '
+         '[--ros-args '
          '-p NAME:=VALUE ... -r __ns:=/NAMESPACE --params-file FILE]\n'
          '--namespaces runs one twin per namespace in this process (one executor).\n'
+         '--allow-duplicate runs even if a node of the same name is on the graph.\n'
          'The synchronizer digital twin. Parameters and topics: README.md, '
          'docs/interfaces.md.')
 
@@ -335,7 +338,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(USAGE)
         return 0
     try:
-        namespaces = core.parse_namespaces(extra)
+        namespaces, allow_duplicate = core.parse_args(extra)
     except ValueError as err:
         print(f'synchro_twin: {err}', file=sys.stderr)
         return 2
@@ -362,12 +365,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     for node in nodes:
         executor.add_node(node)
     core.settle_gc()
+    duplicates = None if allow_duplicate else core.DuplicateCheck(
+        [node.get_fully_qualified_name() for node in nodes], DUPLICATE_WINDOW_S)
     try:
         # No timeout: with one, rclpy builds and destroys a timeout Timer on every
         # wake-up. The 1 Hz diagnostics timer wakes the loop, so a signal or a failed
         # stepping thread is seen within a second.
         while not stop.is_set() and not any(node.failure for node in nodes):
-            executor.spin_once()
+            if duplicates is None:
+                executor.spin_once()
+                continue
+            executor.spin_once(timeout_sec=0.05)
+            refusal = duplicates.found(nodes[0].get_node_names_and_namespaces())
+            if refusal:
+                print(f'synchro_twin: {refusal}', file=sys.stderr)
+                return 2
+            duplicates = None if duplicates.expired else duplicates
     finally:
         for node in nodes:
             node.close()
