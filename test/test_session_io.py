@@ -273,7 +273,7 @@ def test_recover_cli_and_header_only_file(tmp_path):
     junk.write_bytes(b'not an mcap file')
     proc = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.info', str(junk)],
                           capture_output=True, text=True, cwd=REPO_ROOT)
-    assert proc.returncode == 1 and 'Traceback' not in proc.stderr
+    assert proc.returncode == 2 and 'Traceback' not in proc.stderr
     assert proc.stderr.count('\n') == 1
 
 

@@ -118,18 +118,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Run ``synchro_info``; return the exit status."""
+    """Run ``synchro_info``; return the exit status (2: the file is damaged or unreadable)."""
     args = build_parser().parse_args(argv)
     try:
         if args.recover:
             report = session_reader.recover(Path(args.file), Path(args.recover))
-            print(f'recovered {report.message_count} messages into {report.path} '
-                  f'({report.dropped_bytes} damaged bytes dropped)')
+            print(f'recovered {report.message_count} messages in {report.chunks_kept} intact '
+                  f'chunk(s) into {report.path}; lost {report.dropped_bytes} damaged bytes '
+                  f'in {report.damaged_regions} region(s)')
             return 0
-        info = summary_dict(session_reader.read_summary(Path(args.file)))
+        path = Path(args.file)
+        summary = session_reader.read_summary(path)
+        session_reader.verify(path)
+        info = summary_dict(summary)
     except SynchroError as exc:
         print(f'synchro_info: {exc}', file=sys.stderr)
-        return 1
+        return 2
     print(json.dumps(info, indent=2) if args.json else format_text(info))
     return 0
 

@@ -89,6 +89,36 @@ def parse_overrides(items: Sequence[str]) -> Dict[str, str]:
     return out
 
 
+MAX_DURATION_S = 100.0
+MAX_SAMPLES = 1_000_000
+MAX_BATCH_SAMPLES = 200_000_000
+BYTES_PER_SAMPLE = 250   # the time series of one sample: states, forces, phase
+
+
+def sample_count(duration_s: float, sample_s: float) -> int:
+    """Return the number of output samples of one run (both ends included)."""
+    return int(duration_s / sample_s) + 1
+
+
+def check_budget(duration_s: float, sample_s: float, runs: int = 1) -> None:
+    """
+    Refuse a run (or batch of ``runs``) whose time series would not fit in memory.
+
+    :raises ConfigError: if one run asks for more than MAX_SAMPLES samples or a batch
+        for more than MAX_BATCH_SAMPLES in all
+    """
+    samples = sample_count(duration_s, sample_s)
+    if samples > MAX_SAMPLES:
+        raise ConfigError(
+            f'--duration {duration_s:g} s at --sample {sample_s:g} s asks for {samples} '
+            f'samples (about {samples * BYTES_PER_SAMPLE / 2**30:.1f} GiB); at most '
+            f'{MAX_SAMPLES}: raise --sample or shorten --duration')
+    if runs * samples > MAX_BATCH_SAMPLES:
+        raise ConfigError(
+            f'{runs} runs of {samples} samples each are {runs * samples} samples; at most '
+            f'{MAX_BATCH_SAMPLES} in one batch: fewer runs or a coarser --sample')
+
+
 def shift_setup(args: argparse.Namespace) -> Tuple[Preset, InitialState, float]:
     """
     Return the preset (with ``--set``), the initial speeds and the knob force.
@@ -99,12 +129,18 @@ def shift_setup(args: argparse.Namespace) -> Tuple[Preset, InitialState, float]:
     initial = _initial(preset, args)
     force = preset.knob_force_n if args.force is None else args.force
     for name, value in (('--force', force), ('--ramp-rate', args.ramp_rate),
-                        ('--duration', args.duration), ('--sample', args.sample)):
+                        ('--duration', args.duration), ('--sample', args.sample),
+                        ('--mesh-angle', 0.0 if args.mesh_angle is None else args.mesh_angle),
+                        ('--sleeve-velocity', args.sleeve_velocity)):
         if not math.isfinite(value):
             raise ConfigError(f'{name} = {value} is not finite')
     if args.duration <= 0 or not 0 < args.sample <= args.duration:
         raise ConfigError(f'--duration = {args.duration} s and --sample = {args.sample} s '
                           'must satisfy 0 < sample <= duration')
+    if args.duration > MAX_DURATION_S:
+        raise ConfigError(f'--duration = {args.duration:g} s is longer than '
+                          f'{MAX_DURATION_S:g} s (a shift takes well under a second)')
+    check_budget(args.duration, args.sample)
     return preset, initial, force
 
 

@@ -11,7 +11,7 @@ import argparse
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
-from synchro_ros.cli.sim import _Parser, add_shift_options, shift_setup
+from synchro_ros.cli.sim import _Parser, add_shift_options, check_budget, shift_setup
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.studies import batch_runs
 from synchro_ros.studies.batch_runs import BaseRun, BatchInterrupted, RunOptions
@@ -83,9 +83,12 @@ def build_specs(command: str, args: argparse.Namespace) -> List[batch_runs.RunSp
     base = BaseRun(preset.params, initial, force, args.mesh_angle, args.seed)
     if command == 'sweep':
         batch_runs.check_key(args.param)
-        return batch_runs.sweep_specs(base, args.param, batch_runs.parse_values(args.values))
+        values = batch_runs.parse_values(args.values)
+        check_budget(args.duration, args.sample, len(values))
+        return batch_runs.sweep_specs(base, args.param, values)
     if args.runs > 1_000_000:
         raise ConfigError(f'--runs = {args.runs} is more than 1000000')
+    check_budget(args.duration, args.sample, args.runs)
     return batch_runs.montecarlo_specs(base, args.runs, args.seed, _parse_vary(args.vary))
 
 

@@ -8,6 +8,7 @@ a raw subscription records, and against rosbags' serializer and strict reader).
 Offline sessions and the twin's own channels need no rclpy.
 """
 
+from dataclasses import dataclass
 import struct
 from typing import List, Sequence, Tuple
 
@@ -254,10 +255,27 @@ def encode_diagnostic_status(level: int, name: str, message: str, hardware_id: s
     return w.bytes()
 
 
-def decode_diagnostic_status(data: bytes) -> Tuple[int, str, str, str, List[Tuple[str, str]]]:
-    """Read diagnostic_msgs/msg/DiagnosticStatus: (level, name, message, hardware_id, values)."""
+@dataclass(frozen=True)
+class DiagnosticStatusData:
+    """A decoded diagnostic_msgs/msg/DiagnosticStatus."""
+
+    level: int
+    name: str
+    message: str
+    hardware_id: str
+    values: List[Tuple[str, str]]
+
+
+def decode_diagnostic_status(data: bytes) -> DiagnosticStatusData:
+    """
+    Read diagnostic_msgs/msg/DiagnosticStatus without ROS.
+
+    :param data: the serialized message (with its 4-byte encapsulation header).
+    :return: level, name, message, hardware_id and the key-value list.
+    :raises SessionFileError: if the bytes are truncated or malformed.
+    """
     r = Reader(data)
     level = r.uint8()
     name, message, hardware_id = r.string(), r.string(), r.string()
-    return level, name, message, hardware_id, [(r.string(), r.string())
-                                               for _ in range(r.uint32())]
+    values = [(r.string(), r.string()) for _ in range(r.uint32())]
+    return DiagnosticStatusData(level, name, message, hardware_id, values)
