@@ -12,7 +12,7 @@ magnitude of that signal in the recording) fails.
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
-from typing import Dict, Iterator, List, Optional, Tuple
+from typing import Dict, Iterator, List, Optional, Set, Tuple
 
 from synchro_ros.errors import SessionFileError
 from synchro_ros.io import cdr, session_reader, twin_session
@@ -20,6 +20,7 @@ from synchro_ros.model import Command, StepResult, Synchronizer
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 STAMP_MATCH_S = 1e-7
+MAX_STEPS = 10_000_000   # model steps one re-simulation may take (about 10 min)
 
 
 @dataclass
@@ -90,23 +91,30 @@ def _collect(path: Path) -> Tuple[list, list, list, list]:
     return by_kind['config'], by_kind['command'], by_kind['joints'], reports
 
 
-def resimulate(path: Path, overrides: Optional[dict] = None) -> ResimulationResult:
+def resimulate(path: Path, overrides: Optional[dict] = None,
+               max_steps: int = MAX_STEPS) -> ResimulationResult:
     """
     Re-run the session's commands and compare.
 
     :param path: an MCAP session written by the twin or ``synchro_sim --mcap``
     :param overrides: ``model.<group>.<name>`` values replacing the recorded ones (a
         what-if re-simulation; deviations then show their effect)
-    :raises SessionFileError: if the file lacks what re-simulation needs
+    :param max_steps: refuse a session that asks for more model steps than this
+    :raises SessionFileError: if the file lacks what re-simulation needs, is damaged
+        or asks for more than ``max_steps`` steps
     """
     configs, commands, joints, reports = _collect(Path(path))
+    wanted = {_key(j[0] * 1e-9) for j in joints}
     states: Dict[int, Tuple[List[float], List[float], List[float]]] = {}
     new_reports: List[Dict[str, object]] = []
     result = ResimulationResult({})
     data_end = max((j[0] for j in joints), default=0) * 1e-9
-    for t_end_s, res in replay(configs, commands, overrides, data_end_s=data_end):
+    for t_end_s, res in replay(configs, commands, overrides, data_end_s=data_end,
+                               max_steps=max_steps):
         result.steps += 1
-        states[_key(t_end_s)] = twin_session.joint_arrays(res.state, res.forces)
+        key = _key(t_end_s)
+        if key in wanted:
+            states[key] = twin_session.joint_arrays(res.state, res.forces)
         if res.report is not None:
             new_reports.append(res.report)
     result.segments = len(configs)
@@ -115,22 +123,49 @@ def resimulate(path: Path, overrides: Optional[dict] = None) -> ResimulationResu
     return result
 
 
-def replay(configs: list, commands: list, overrides: Optional[dict] = None,
-           with_start: bool = False, data_end_s: float = math.inf
-           ) -> Iterator[Tuple[float, StepResult]]:
+def plan(configs: list, commands: list, data_end_s: float = math.inf) -> list:
     """
-    Yield (twin simulation time at the step's end [s], step result) for every step.
+    Return the segments of a re-simulation: ``(config, [(dt, knob, vel, steps)])``.
 
-    Each configuration starts a fresh model; each command record of its segment holds
-    for steps of its ``dt`` until the next record, the segment's end or ``data_end_s``
-    (the last recorded stamp, for a file whose recording was cut off).
-    ``with_start`` also yields each fresh model's state before its first step.
+    Each configuration starts a segment; each command record of its segment holds for
+    ``steps`` steps of its ``dt`` until the next record, the segment's end or
+    ``data_end_s`` (the last recorded stamp, for a file whose recording was cut off).
     """
     configs = sorted(configs, key=lambda c: c['time_offset_s'])
     commands = sorted(commands, key=lambda c: c[0])
+    segments = []
     for k, cfg in enumerate(configs):
         t0 = cfg['time_offset_s']
         t1 = configs[k + 1]['time_offset_s'] if k + 1 < len(configs) else math.inf
+        mine = [c for c in commands if t0 - STAMP_MATCH_S <= c[0] < t1 - STAMP_MATCH_S]
+        runs = []
+        for i, (t_start, dt, knob, vel) in enumerate(mine):
+            t_stop = min(mine[i + 1][0] if i + 1 < len(mine) else math.inf, t1, data_end_s)
+            n = int(round((t_stop - t_start) / dt)) if dt > 0 and math.isfinite(t_stop) else 0
+            runs.append((dt, knob, vel, max(n, 0)))
+        segments.append((cfg, runs))
+    return segments
+
+
+def replay(configs: list, commands: list, overrides: Optional[dict] = None,
+           with_start: bool = False, data_end_s: float = math.inf,
+           max_steps: int = MAX_STEPS) -> Iterator[Tuple[float, StepResult]]:
+    """
+    Yield (twin simulation time at the step's end [s], step result) for every step.
+
+    The steps are those of :func:`plan`; each configuration starts a fresh model.
+    ``with_start`` also yields each fresh model's state before its first step.
+
+    :raises SessionFileError: before the first step, if the plan has more than
+        ``max_steps`` steps
+    """
+    segments = plan(configs, commands, data_end_s)
+    total = sum(n for _, runs in segments for *_, n in runs)
+    if total > max_steps:
+        raise SessionFileError(f'the session asks for {total} model steps; at most '
+                               f'{max_steps} are re-simulated (--max-steps)')
+    for cfg, runs in segments:
+        t0 = cfg['time_offset_s']
         params = cfg['params']
         if overrides:
             params = type(params).from_mapping(overrides, base=params)
@@ -138,10 +173,7 @@ def replay(configs: list, commands: list, overrides: Optional[dict] = None,
                             cfg['seed'], cfg['actuation_mode'])
         if with_start:
             yield t0, StepResult(0.0, sync.phase, tuple(sync.y), dict(sync.f))
-        mine = [c for c in commands if t0 - STAMP_MATCH_S <= c[0] < t1 - STAMP_MATCH_S]
-        for i, (t_start, dt, knob, vel) in enumerate(mine):
-            t_stop = min(mine[i + 1][0] if i + 1 < len(mine) else math.inf, t1, data_end_s)
-            n = int(round((t_stop - t_start) / dt)) if dt > 0 and math.isfinite(t_stop) else 0
+        for dt, knob, vel, n in runs:
             for _ in range(n if sync.status == 'running' else 0):
                 res = sync.step(dt, Command(knob, vel))
                 yield t0 + res.time_s, res
@@ -149,18 +181,27 @@ def replay(configs: list, commands: list, overrides: Optional[dict] = None,
                     break
 
 
-def session_states(path: Path) -> Dict[int, StepResult]:
+def session_states(path: Path, keys: Optional[Set[int]] = None,
+                   max_steps: int = MAX_STEPS) -> Dict[int, StepResult]:
     """
-    Re-simulate a session; return every step result keyed by ``stamp_key(end time)``.
+    Re-simulate a session; return the step results keyed by ``stamp_key(end time)``.
 
     Gives what the session does not record (ring temperature, every force).
 
+    :param keys: keep only these keys (e.g. those of the recorded stamps); all if None.
+    :param max_steps: refuse a session that asks for more model steps than this.
     :raises SessionFileError: if the file cannot be re-simulated
     """
     configs, commands, joints, _ = _collect(Path(path))
     data_end = max((j[0] for j in joints), default=0) * 1e-9
-    steps = replay(configs, commands, with_start=True, data_end_s=data_end)
-    return {_key(t): res for t, res in steps}
+    steps = replay(configs, commands, with_start=True, data_end_s=data_end,
+                   max_steps=max_steps)
+    out = {}
+    for t, res in steps:
+        key = _key(t)
+        if keys is None or key in keys:
+            out[key] = res
+    return out
 
 
 def stamp_key(t_s: float) -> int:
@@ -207,42 +248,3 @@ def _compare_reports(result: ResimulationResult, recorded: list, simulated: list
     if len(recorded) != len(simulated):
         result.report_mismatches.append(
             f'report count {len(recorded)} recorded, {len(simulated)} re-simulated')
-
-
-def format_result(result: ResimulationResult, rtol: float, atol: float) -> str:
-    """Return the per-signal table and the verdict."""
-    lines = [f'{"signal":<24} {"max deviation":>14} {"allowed":>11} {"samples":>8}']
-    for s in sorted(result.signals.values(), key=lambda s: s.name):
-        lines.append(f'{s.name:<24} {s.max_abs:14.3e} {s.limit(rtol, atol):11.3e} '
-                     f'{s.samples:8d}')
-    bad = result.failures(rtol, atol)
-    lines.append(f'{result.steps} model steps in {result.segments} segment(s), '
-                 f'{result.reports_compared} shift report(s) compared')
-    lines.append('FAIL: ' + ', '.join(bad) if bad else 'PASS: the session re-simulates')
-    return '\n'.join(lines)
-
-
-def run(path: Path, args: object) -> int:
-    """
-    Re-simulate for ``synchro_replay --resimulate``; print the table.
-
-    :return: 0 within tolerance, 1 beyond it, 2 if the file cannot be re-simulated
-    """
-    import sys
-    from synchro_ros.errors import SynchroError
-    rtol = getattr(args, 'rtol', 1e-6)
-    atol = getattr(args, 'atol', 1e-9)
-    overrides = {}
-    for item in getattr(args, 'set', None) or []:
-        key, sep, value = item.partition('=')
-        if not sep:
-            print(f'synchro_replay: error: --set {item!r} is not KEY=VALUE', file=sys.stderr)
-            return 2
-        overrides[key.strip()] = value.strip()
-    try:
-        result = resimulate(path, overrides)
-    except SynchroError as err:
-        print(f'synchro_replay: error: {err}', file=sys.stderr)
-        return 2
-    print(format_result(result, rtol, atol))
-    return 1 if result.failures(rtol, atol) else 0

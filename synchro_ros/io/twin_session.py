@@ -22,6 +22,7 @@ import json
 import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
+from synchro_ros.errors import ConfigError, one_line, SessionFileError, short_repr
 from synchro_ros.io import cdr
 from synchro_ros.io.qos_yaml import QosProfile, to_yaml
 from synchro_ros.model import InitialState, SynchroParams
@@ -99,12 +100,56 @@ def encode_config(params: SynchroParams, initial: InitialState,
     return cdr.encode_string(json.dumps(doc, sort_keys=True))
 
 
+MIN_STEP_S = 1e-7        # the shortest step a command record may ask for
+MAX_STEP_S = 1.0
+SPEED_LIMIT_RAD_S = 5000.0
+ACTUATION_MODES = ('force', 'velocity')
+
+
+def _number(value: Any, what: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value) or not lo <= value <= hi:
+        raise SessionFileError(f'model_config: {what} = {short_repr(value)} is not a '
+                               f'finite number in [{lo:g}, {hi:g}]')
+    return float(value)
+
+
 def decode_config(data: bytes) -> Dict[str, Any]:
-    """Read a ``model_config`` message into plain values (parameters validated)."""
-    doc = json.loads(cdr.decode_string(data))
-    doc['params'] = SynchroParams.from_mapping(doc['model_parameters'])
+    """
+    Read a ``model_config`` message into plain values, every field validated.
+
+    :raises SessionFileError: for bytes that are not such a record (bad JSON, a
+        missing or mistyped field, a parameter out of range)
+    """
+    try:
+        doc = json.loads(cdr.decode_string(data))
+    except (ValueError, RecursionError) as err:
+        raise SessionFileError(f'model_config is not JSON ({one_line(err, 80)})') from None
+    if not isinstance(doc, dict) or not isinstance(doc.get('model_parameters'), dict) \
+            or not isinstance(doc.get('initial'), dict):
+        raise SessionFileError('model_config is not an object with model_parameters and '
+                               'initial mappings')
+    try:
+        doc['params'] = SynchroParams.from_mapping(doc['model_parameters'])
+    except (ConfigError, TypeError, AttributeError) as err:
+        raise SessionFileError(f'model_config: {one_line(err, 200)}') from None
     ini = doc['initial']
-    doc['initial_state'] = InitialState(ini['input_speed_rad_s'], ini['output_speed_rad_s'])
+    doc['initial_state'] = InitialState(
+        _number(ini.get('input_speed_rad_s'), 'initial.input_speed_rad_s',
+                -SPEED_LIMIT_RAD_S, SPEED_LIMIT_RAD_S),
+        _number(ini.get('output_speed_rad_s'), 'initial.output_speed_rad_s',
+                -SPEED_LIMIT_RAD_S, SPEED_LIMIT_RAD_S))
+    mesh = doc.get('mesh_angle_rad')
+    doc['mesh_angle_rad'] = None if mesh is None else _number(mesh, 'mesh_angle_rad')
+    seed = doc.get('seed', 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2 ** 63:
+        raise SessionFileError(f'model_config: seed = {short_repr(seed)} is not an integer '
+                               'in [0, 2**63)')
+    if doc.get('actuation_mode') not in ACTUATION_MODES:
+        raise SessionFileError(f'model_config: actuation_mode = '
+                               f'{short_repr(doc.get("actuation_mode"))} is not one of '
+                               f'{", ".join(ACTUATION_MODES)}')
+    doc['time_offset_s'] = _number(doc.get('time_offset_s'), 'time_offset_s', 0.0)
     return doc
 
 
@@ -115,8 +160,20 @@ def encode_command(t_start_s: float, dt_s: float, knob_force_n: float,
 
 
 def decode_command(data: bytes) -> Tuple[float, float, float, float]:
-    """Read an ``applied_command`` message: (t_start_s, dt_s, knob_n, velocity_m_s)."""
-    t, dt, knob, vel = cdr.decode_float64_array(data)
+    """
+    Read an ``applied_command`` message: (t_start_s, dt_s, knob_n, velocity_m_s).
+
+    :raises SessionFileError: unless it holds four finite numbers, ``t_start_s >= 0``
+        and ``dt_s`` either 0 (the end mark) or in [MIN_STEP_S, MAX_STEP_S]
+    """
+    values = cdr.decode_float64_array(data)
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise SessionFileError(f'applied_command {short_repr(values)} is not four finite '
+                               'numbers')
+    t, dt, knob, vel = values
+    if t < 0 or not (dt == 0 or MIN_STEP_S <= dt <= MAX_STEP_S):
+        raise SessionFileError(f'applied_command at t = {t:g} s: step {dt:g} s is not 0 or '
+                               f'in [{MIN_STEP_S:g}, {MAX_STEP_S:g}] s')
     return t, dt, knob, vel
 
 

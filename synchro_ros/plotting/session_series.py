@@ -131,11 +131,11 @@ def from_session(path: str, namespace: Optional[str] = None, shift: int = 1) -> 
 
 def _add_resimulated(path: str, stamp: np.ndarray, columns: Dict[str, np.ndarray]) -> str:
     """Fill ring temperature and the applied knob force from a re-simulation, if possible."""
-    from synchro_ros.errors import SessionFileError
+    from synchro_ros.errors import SynchroError
     from synchro_ros.io import resimulate
     try:
-        states = resimulate.session_states(path)
-    except SessionFileError:
+        states = resimulate.session_states(path, {resimulate.stamp_key(t) for t in stamp})
+    except SynchroError:
         return ('session: ring temperature is not published; knob force = shift_force '
                 'commands held; time = joint_states stamp')
     rows = [states.get(resimulate.stamp_key(t)) for t in stamp]

@@ -6,12 +6,17 @@ their ``log_time`` spacing divided by ``--rate``, each topic with the QoS its
 publishers offered (latched topics are re-latched). Topics whose type cannot be
 imported are skipped with one warning per type; the rest plays.
 
-``--resimulate`` hands the file to ``synchro_ros.io.resimulate.run(path, args)``,
-which re-runs the recorded commands through a fresh model and compares.
+A gap between two messages longer than ``--max-gap`` (default 10 s) of log time is
+cut to that length, with one warning per gap: absurd log times (a peer that sent
+``/clock`` jumps) cannot make playback wait for ever.
+
+``--resimulate`` hands the file to :func:`synchro_ros.cli.resimulate.run`, which
+re-runs the recorded commands through a fresh model and compares.
 """
 
 import argparse
 import importlib
+import math
 from pathlib import Path
 import signal
 import sys
@@ -31,6 +36,7 @@ from synchro_ros.io import session_reader
 from synchro_ros.io.qos_yaml import from_yaml
 
 _NS = 1_000_000_000
+MAX_GAP_S = 10.0
 
 
 def import_message_class(type_name: str) -> type:
@@ -84,7 +90,7 @@ class SessionPlayer:
 
     def __init__(self, node: Node, path: Path, topics: Optional[Sequence[str]] = None,
                  rate: float = 1.0, start_offset_s: float = 0.0,
-                 clock_hz: float = 0.0) -> None:
+                 clock_hz: float = 0.0, max_gap_s: float = MAX_GAP_S) -> None:
         """
         Read the file's summary and create one publisher per playable topic.
 
@@ -94,13 +100,19 @@ class SessionPlayer:
         :param rate: playback speed factor (> 0).
         :param start_offset_s: skip this much of the start of the session [s].
         :param clock_hz: publish ``/clock`` from the log times at this rate; 0 = never.
+        :param max_gap_s: the longest wait between two messages, in log time [s].
         :raises SessionFileError: if the file cannot be read.
-        :raises ConfigError: for a bad rate, offset or clock rate.
+        :raises ConfigError: for a bad rate, offset, clock rate or gap.
         """
-        if not rate > 0.0:
-            raise ConfigError(f'--rate must be > 0, got {rate}')
-        if start_offset_s < 0.0 or clock_hz < 0.0:
-            raise ConfigError('--start-offset and --clock must be >= 0')
+        if not 0.0 < rate < math.inf:
+            raise ConfigError(f'--rate must be > 0 and finite, got {rate}')
+        if not (0.0 <= start_offset_s < 1e9 and 0.0 <= clock_hz <= 1e4):
+            raise ConfigError('--start-offset must be in [0, 1e9) s and --clock in '
+                              '[0, 10000] Hz')
+        if not 0.0 < max_gap_s < math.inf:
+            raise ConfigError(f'--max-gap must be > 0 and finite, got {max_gap_s}')
+        self._max_gap_ns = int(max_gap_s * _NS)
+        self.gaps_cut = 0
         self._node = node
         self._path = Path(path)
         self._rate = rate
@@ -151,16 +163,28 @@ class SessionPlayer:
 
     def play_once(self, stop: threading.Event) -> int:
         """
-        Publish every selected message once, timed by log time.
+        Publish every selected message once, timed by log time (gaps cut to max_gap_s).
 
         :param stop: set to end playback early.
         :return: messages published in this pass.
         """
         t0 = time.monotonic()
         count = 0
+        self._cut_ns = 0            # log time skipped so far by cut gaps
+        previous = self._start_ns
         for msg in session_reader.iter_messages(self._path, topics=list(self.publishers),
                                                 start_ns=self._start_ns):
-            target = t0 + (msg.log_time_ns - self._start_ns) / _NS / self._rate
+            gap = msg.log_time_ns - previous
+            if gap > self._max_gap_ns:
+                self._cut_ns += gap - self._max_gap_ns
+                self.gaps_cut += 1
+                self._node.get_logger().warning(
+                    f'{gap / _NS:.6g} s without messages before log time '
+                    f'{msg.log_time_ns / _NS:.9g} s: waiting {self._max_gap_ns / _NS:g} s '
+                    '(--max-gap)')
+            previous = max(previous, msg.log_time_ns)
+            elapsed_ns = msg.log_time_ns - self._start_ns - self._cut_ns
+            target = t0 + elapsed_ns / _NS / self._rate
             if not self._wait_until(target, t0, stop):
                 break
             data = msg.data if isinstance(msg.data, bytes) else bytes(msg.data)
@@ -183,7 +207,8 @@ class SessionPlayer:
             time.sleep(step)
 
     def _publish_clock(self, now: float, t0: float) -> None:
-        ns = self._start_ns + int((now - t0) * self._rate * _NS)
+        ns = self._start_ns + self._cut_ns + int((now - t0) * self._rate * _NS)
+        ns = min(max(ns, 0), (2 ** 31 - 1) * _NS)
         self._clock_pub.publish(Clock(clock=Time(sec=ns // _NS, nanosec=ns % _NS)))
 
 
@@ -208,6 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='wait up to S seconds for a subscriber on each topic first')
     parser.add_argument('--linger', type=float, default=0.5, metavar='S',
                         help='stay S seconds after the last message (delivery, latching)')
+    parser.add_argument('--max-gap', type=float, default=MAX_GAP_S, metavar='S',
+                        help='wait at most S seconds between two messages (default 10)')
     parser.add_argument('--resimulate', action='store_true',
                         help='re-run the recorded commands through a fresh model and compare')
     parser.add_argument('--rtol', type=float, default=1e-6,
@@ -216,12 +243,15 @@ def build_parser() -> argparse.ArgumentParser:
                         help='--resimulate: absolute tolerance per signal (default 1e-9)')
     parser.add_argument('--set', action='append', metavar='KEY=VALUE',
                         help='--resimulate: replace a recorded model parameter (what-if)')
+    parser.add_argument('--max-steps', type=int, default=None, metavar='N',
+                        help='--resimulate: refuse a session that asks for more model steps '
+                             'than N (default: 10 million)')
     return parser
 
 
 def _resimulate(path: Path, args: argparse.Namespace) -> int:
-    """Hand the file to the re-simulation module, if it is installed."""
-    from synchro_ros.io import resimulate
+    """Hand the file to the re-simulation command (offline, no ROS graph)."""
+    from synchro_ros.cli import resimulate
     return int(resimulate.run(path, args))
 
 
@@ -243,7 +273,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     status = 0
     try:
         player = SessionPlayer(node, path, topics=args.topics, rate=args.rate,
-                               start_offset_s=args.start_offset, clock_hz=args.clock)
+                               start_offset_s=args.start_offset, clock_hz=args.clock,
+                               max_gap_s=args.max_gap)
         if args.wait_for_subscribers > 0:
             player.wait_for_subscribers(args.wait_for_subscribers, stop)
         while not stop.is_set():
@@ -254,7 +285,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               + (f', skipped {len(player.skipped)}' if player.skipped else ''), flush=True)
     except SynchroError as exc:
         print(f'synchro_replay: {exc}', file=sys.stderr)
-        status = 1
+        status = 2
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
