@@ -51,8 +51,9 @@ def crafted_session(path: Path, config: bytes, commands: Sequence[Sequence[float
                             config, 0)]
     messages += [(twin_session.command_topic(NODE), twin_session.COMMAND_TYPE,
                   twin_session.encode_command(*c), int(c[0] * 1e9)) for c in commands]
+    limit = 2 ** 31 * 10 ** 9      # a header stamp holds int32 seconds
     messages += [(f'{NODE}/joint_states', 'sensor_msgs/msg/JointState',
-                  twin_session.encode_joints(t if t < 2 ** 31 * 10 ** 9 else 0, [0.0] * 25, zero), t)
+                  twin_session.encode_joints(t if t < limit else 0, [0.0] * 25, zero), t)
                  for t in stamps_ns]
     return write_messages(path, messages)
 

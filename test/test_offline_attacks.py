@@ -1,7 +1,8 @@
 """
-The offline reproducers of issue 11 as regression tests: damaged and crafted session
-files, YAML bombs, oversized requests. Each must give one line on stderr and exit 2
-(or a bounded, correct result), never a traceback or a hang.
+The offline reproducers of issue 11 as regression tests.
+
+Damaged and crafted session files, YAML bombs, oversized requests: each must give one
+line on stderr and exit 2 (or a bounded, correct result), never a traceback or a hang.
 """
 
 import math
@@ -38,7 +39,7 @@ def shift_session(tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def chunked(tmp_path_factory, shift_session):
-    """The same session in many small chunks (so damage hits one of several)."""
+    """Return the same session in many small chunks (so damage hits one of several)."""
     path = tmp_path_factory.mktemp('c') / 'chunked.mcap'
     return write_messages(path, messages_of(shift_session), chunk_size=2048)
 
@@ -51,8 +52,8 @@ def _flip(src: Path, dst: Path, offset: int, mask: int = 0x04) -> Path:
 
 
 # -- damaged files -------------------------------------------------------------------
-def test_flipped_bit_in_a_chunk_is_one_line_exit_2_in_every_tool(tmp_path, capsys,
-                                                                   shift_session):
+def test_flipped_bit_in_a_chunk_is_one_line_exit_2_in_every_tool(
+        tmp_path, capsys, shift_session):
     start, length = chunk_offsets(shift_session)[0]
     for offset in (start + 97, start + length // 2):   # zstd error, CRC mismatch
         bad = _flip(shift_session, tmp_path / f'flip{offset}.mcap', offset)
@@ -118,8 +119,8 @@ def test_tiny_steps_and_step_budget_refused_before_stepping(tmp_path, capsys):
 
 
 # -- recovery ------------------------------------------------------------------------
-def test_recover_skips_a_damaged_chunk_and_keeps_every_later_one(tmp_path, capsys,
-                                                                   chunked):
+def test_recover_skips_a_damaged_chunk_and_keeps_every_later_one(
+        tmp_path, capsys, chunked):
     chunks = chunk_offsets(chunked)
     assert len(chunks) >= 6
     total = session_reader.read_summary(chunked).message_count
@@ -141,8 +142,8 @@ def test_recover_skips_a_damaged_chunk_and_keeps_every_later_one(tmp_path, capsy
     assert f'in {len(chunks) - 1} intact chunk(s)' in out and 'lost' in out
 
 
-def test_recover_of_nothing_intact_exits_2_and_writes_nothing(tmp_path, capsys,
-                                                             shift_session):
+def test_recover_of_nothing_intact_exits_2_and_writes_nothing(
+        tmp_path, capsys, shift_session):
     import random
     rng = random.Random(1)
     garbage = tmp_path / 'garbage.mcap'
