@@ -15,6 +15,8 @@ import os
 import pathlib
 import sys
 
+from synchro_ros.errors import ConfigError
+
 PACKAGE_NAME = 'synchro_ros'
 
 
@@ -68,10 +70,10 @@ def config_file(name: str) -> pathlib.Path:
         without the ``.yaml`` suffix such as ``'passenger_car'``.
     :return: the installed file, else the source tree's if only that exists (a
         checkout run before reinstalling); callers report a missing file themselves.
-    :raises ValueError: if ``name`` is empty or is not a plain file name.
+    :raises ConfigError: if ``name`` is empty or is not a plain file name.
     """
     if not name or pathlib.PurePath(name).name != name or name in ('.', '..'):
-        raise ValueError(f'config file name must be a plain file name, got {name!r}')
+        raise ConfigError(f'config file name must be a plain file name, got {name!r}')
     if not pathlib.PurePath(name).suffix:
         name += '.yaml'
     path = config_dir() / name

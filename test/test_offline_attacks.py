@@ -213,6 +213,7 @@ def test_yaml_size_type_and_encoding_errors_are_one_line(tmp_path, capsys):
     (['--mesh-angle', 'inf'], 'not finite'), (['--mesh-angle', 'nan'], 'not finite'),
     (['--mesh-angle=-inf'], 'not finite'), (['--mesh-angle', '7'], 'out of range'),
     (['montecarlo', '--runs', '1000000', '--sample', '1e-5'], 'in one batch'),
+    (['montecarlo', '--runs', '600000'], 'in one batch'),
     (['sweep', '--param', 'model.cone.count', '--values', '1,2', '--sample', '1e-7'],
      'samples'),
 ])

@@ -13,6 +13,7 @@ from model_helpers import IDEAL
 import numpy as np
 import pytest
 from synchro_ros.cli import sim
+from synchro_ros.io.config import load_preset
 from synchro_ros.studies import batch_runs
 
 IDEAL_SET = [a for key, value in IDEAL.items() for a in ('--set', f'model.{key}={value}')]
@@ -119,7 +120,7 @@ def test_montecarlo_table_and_csv(tmp_path, capsys):
 
 
 def test_run_many_gives_each_run_its_single_run_report():
-    pr = sim.load_preset('passenger_car')
+    pr = load_preset('passenger_car')
     base = batch_runs.BaseRun(pr.params, pr.initial, pr.knob_force_n)
     specs = batch_runs.montecarlo_specs(base, 3, seed=2)
     loop = [batch_runs.simulate_one(s, batch_runs.RunOptions()) for s in specs]

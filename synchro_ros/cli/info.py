@@ -12,6 +12,8 @@ from pathlib import Path
 import sys
 from typing import Dict, List, Optional, Sequence
 
+from synchro_ros.cli.args import Parser
+from synchro_ros.console import pipe_safe
 from synchro_ros.errors import SynchroError
 from synchro_ros.io import session_reader
 
@@ -106,7 +108,7 @@ def format_text(info: Dict[str, object]) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``synchro_info``."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog='synchro_info',
         description='Summarise an MCAP session: topics, types, counts, duration, '
                     'compression and, for synchro sessions, each shift with its report.')
@@ -117,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@pipe_safe
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_info``; return the exit status (2: the file is damaged or unreadable)."""
     args = build_parser().parse_args(argv)

@@ -13,21 +13,15 @@ import os
 import sys
 from typing import Optional, Sequence
 
+from synchro_ros.cli.args import Parser
+from synchro_ros.console import pipe_safe
 from synchro_ros.errors import SynchroError
-
-
-class _Parser(argparse.ArgumentParser):
-    """Argument parser whose errors are one line on stderr."""
-
-    def error(self, message: str) -> None:
-        """Print one line and exit with status 2."""
-        self.exit(2, f'{self.prog}: error: {message}\n')
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser."""
-    ap = _Parser(prog='synchro_plot', description='Draw the shift diagram of an MCAP '
-                 'session or a synchro_sim --csv file to PNG.')
+    ap = Parser(prog='synchro_plot', description='Draw the shift diagram of an MCAP '
+                'session or a synchro_sim --csv file to PNG.')
     ap.add_argument('file', metavar='FILE', help='FILE.mcap (a twin session) or FILE.csv '
                     '(from synchro_sim --csv)')
     ap.add_argument('--out', metavar='PNG', help='output file (default: FILE with .png)')
@@ -38,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+@pipe_safe
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_plot``; return the exit status."""
     args = build_parser().parse_args(argv)

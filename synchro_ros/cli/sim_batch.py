@@ -11,7 +11,7 @@ import argparse
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
-from synchro_ros.cli.sim import _Parser, add_shift_options, check_budget, shift_setup
+from synchro_ros.cli.args import add_shift_options, check_budget, shift_setup
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.studies import batch_runs
 from synchro_ros.studies.batch_runs import BaseRun, BatchInterrupted, RunOptions
@@ -24,33 +24,37 @@ SUMMARY_KEYS = ('sync_time_s', 'shift_time_s', 'delta_omega_at_sync_start_rad_s'
                 'ring_temperature_rise_k', 'energy_balance_error')
 
 
-def build_parser(command: str) -> argparse.ArgumentParser:
-    """Return the parser of ``synchro_sim sweep`` or ``synchro_sim montecarlo``."""
-    if command == 'sweep':
-        ap = _Parser(prog='synchro_sim sweep', description='Simulate one shift per value '
-                     'of a model parameter or run option and tabulate the reports.')
-        ap.add_argument('--param', required=True, metavar='KEY',
-                        help='model.<group>.<name>, or one of '
-                        + ', '.join(batch_runs.RUN_OPTIONS)
-                        + ' (delta_omega: input speed = output speed + value)')
-        ap.add_argument('--values', required=True, metavar='V1,V2,...',
-                        help='comma-separated values, or START:STOP:COUNT')
-        ap.add_argument('--plot', metavar='FILE',
-                        help='draw report figures against the values to FILE (PNG)')
-        ap.add_argument('--metric', action='append', default=[], metavar='KEY',
-                        help='report key to plot (repeatable; default four main figures)')
-    else:
-        ap = _Parser(prog='synchro_sim montecarlo', description='Simulate N shifts with a '
-                     'random mesh angle each (and scattered parameters) and summarise.')
-        ap.add_argument('--runs', type=int, required=True, metavar='N')
-        ap.add_argument('--vary', action='append', default=[], metavar='KEY=REL',
-                        help='scatter a parameter or run option by a relative normal '
-                        'sigma, e.g. model.cone.friction_coefficient=0.1 (repeatable)')
+def add_parsers(subparsers: Any) -> None:
+    """Add the ``sweep`` and ``montecarlo`` subcommands to ``synchro_sim``'s parser."""
+    ap = subparsers.add_parser(
+        'sweep', help='one shift per value of a parameter', description='Simulate one '
+        'shift per value of a model parameter or run option and tabulate the reports.')
+    ap.add_argument('--param', required=True, metavar='KEY',
+                    help='model.<group>.<name>, or one of '
+                    + ', '.join(batch_runs.RUN_OPTIONS)
+                    + ' (delta_omega: input speed = output speed + value)')
+    ap.add_argument('--values', required=True, metavar='V1,V2,...',
+                    help='comma-separated values, or START:STOP:COUNT')
+    ap.add_argument('--plot', metavar='FILE',
+                    help='draw report figures against the values to FILE (PNG)')
+    ap.add_argument('--metric', action='append', default=[], metavar='KEY',
+                    help='report key to plot (repeatable; default four main figures)')
+    _add_common(ap)
+    ap = subparsers.add_parser(
+        'montecarlo', help='N shifts with random mesh angles', description='Simulate N '
+        'shifts with a random mesh angle each (and scattered parameters) and summarise.')
+    ap.add_argument('--runs', type=int, required=True, metavar='N')
+    ap.add_argument('--vary', action='append', default=[], metavar='KEY=REL',
+                    help='scatter a parameter or run option by a relative normal '
+                    'sigma, e.g. model.cone.friction_coefficient=0.1 (repeatable)')
+    _add_common(ap)
+
+
+def _add_common(ap: argparse.ArgumentParser) -> None:
     add_shift_options(ap)
     ap.add_argument('--json', action='store_true',
                     help='print only {"runs": [...], "summary": {...}} as JSON')
     ap.add_argument('--csv', metavar='FILE', help='write one row per run to FILE')
-    return ap
 
 
 def _options(args: argparse.Namespace) -> RunOptions:
@@ -140,9 +144,8 @@ def _emit(command: str, args: argparse.Namespace, specs: List[batch_runs.RunSpec
         print(format_summary(summary))
 
 
-def main(command: str, argv: Sequence[str]) -> int:
-    """Run a sweep or a Monte Carlo batch; return the exit status."""
-    args = build_parser(command).parse_args(argv)
+def run(command: str, args: argparse.Namespace) -> int:
+    """Run a sweep or a Monte Carlo batch from parsed options; return the exit status."""
     prog = f'synchro_sim {command}'
     try:
         specs = build_specs(command, args)

@@ -15,23 +15,17 @@ import sys
 import time
 from typing import Optional, Sequence
 
+from synchro_ros.cli.args import Parser
+from synchro_ros.console import pipe_safe
 from synchro_ros.errors import SynchroError
 
 STUDIES = ('timing', 'second_bump', 'design_map', 'friction_work')
 
 
-class _Parser(argparse.ArgumentParser):
-    """Argument parser whose errors are one line on stderr."""
-
-    def error(self, message: str) -> None:
-        """Print one line and exit with status 2."""
-        self.exit(2, f'{self.prog}: error: {message}\n')
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser."""
-    ap = _Parser(prog='synchro_study', description='Run an engineering study of the '
-                 'synchronizer model and write NAME.png and NAME.csv.')
+    ap = Parser(prog='synchro_study', description='Run an engineering study of the '
+                'synchronizer model and write NAME.png and NAME.csv.')
     ap.add_argument('name', choices=STUDIES, metavar='NAME',
                     help='one of: ' + ', '.join(STUDIES))
     ap.add_argument('--out', default='.', metavar='DIR',
@@ -66,6 +60,7 @@ def run_study(name: str, out_dir: str, preset: str = 'passenger_car', quick: boo
     return png, csv_path
 
 
+@pipe_safe
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_study``; return the exit status."""
     args = build_parser().parse_args(argv)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import struct
 from typing import List, Sequence, Tuple
 
-from synchro_ros.errors import SessionFileError
+from synchro_ros.errors import ConfigError, SessionFileError
 
 ENCAPSULATION = b'\x00\x01\x00\x00'
 
@@ -215,10 +215,10 @@ class JointStateEncoder:
 
         :param stamp_ns: header stamp [ns].
         :param position: one value per name (likewise velocity and effort).
-        :raises ValueError: if a sequence has the wrong length.
+        :raises ConfigError: if a sequence has the wrong length.
         """
         if not len(position) == len(velocity) == len(effort) == self._count:
-            raise ValueError(f'JointState values must have {self._count} entries each')
+            raise ConfigError(f'JointState values must have {self._count} entries each')
         buf = bytearray(self._template)
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         struct.pack_into('<iI', buf, len(ENCAPSULATION), sec, nanosec)

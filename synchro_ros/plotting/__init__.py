@@ -8,7 +8,7 @@ selects the non-interactive Agg backend and turns a missing matplotlib into one 
 
 from typing import Any
 
-from synchro_ros.errors import ConfigError
+from synchro_ros.errors import ConfigError, OutputError
 
 MISSING = ('matplotlib is not installed; install the plot extra: '
            "pip install 'synchro_ros[plot]' (or pip install matplotlib)")
@@ -34,14 +34,14 @@ def save_figure(fig: Any, path: str, dpi: int = DPI) -> None:
     """
     Write ``fig`` to ``path`` (PNG by its suffix) and close it.
 
-    :raises ConfigError: if the file cannot be written
+    :raises OutputError: if the file cannot be written
     """
     plt = pyplot()
     try:
         fig.savefig(path, dpi=dpi)
     except OSError as err:
-        raise ConfigError(f'cannot write {path!r}: {err.strerror or err}') from None
+        raise OutputError(f'cannot write {path!r}: {err.strerror or err}') from None
     except ValueError as err:
-        raise ConfigError(f'cannot write {path!r}: {err}') from None
+        raise OutputError(f'cannot write {path!r}: {err}') from None
     finally:
         plt.close(fig)

@@ -22,6 +22,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
+from synchro_ros.console import Parser, pipe_safe
 from synchro_ros.errors import ConfigError, SessionFileError, SynchroError
 from synchro_ros.io.qos_yaml import DURATION_INFINITE_NS, QosProfile as FileQos, to_yaml
 from synchro_ros.io.session_writer import COMPRESSIONS, SessionWriter, WriterConfig
@@ -357,7 +358,7 @@ def _import_message(type_name: str):
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``synchro_record``."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog='synchro_record',
         description='Record ROS 2 topics to a rosbag2-compatible MCAP file '
                     '(synchro_<YYYYmmdd-HHMMSS>.mcap in the output directory).')
@@ -380,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@pipe_safe
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_record`` until SIGINT or SIGTERM, then finish the file."""
     argv = list(sys.argv if argv is None else ['synchro_record', *argv])

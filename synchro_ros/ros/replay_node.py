@@ -31,6 +31,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
+from synchro_ros.console import Parser, pipe_safe
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.io import session_reader
 from synchro_ros.io.qos_yaml import from_yaml
@@ -214,7 +215,7 @@ class SessionPlayer:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``synchro_replay``."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog='synchro_replay',
         description='Replay an MCAP session onto ROS 2 topics with its recorded timing '
                     'and QoS, or re-simulate it (--resimulate).')
@@ -255,6 +256,7 @@ def _resimulate(path: Path, args: argparse.Namespace) -> int:
     return int(resimulate.run(path, args))
 
 
+@pipe_safe
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_replay``; return the exit status."""
     argv = list(sys.argv if argv is None else ['synchro_replay', *argv])

@@ -23,6 +23,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
+from synchro_ros.console import Parser, pipe_safe
 from synchro_ros.model import DriverProfile, Phase, RampProfile, StepProfile
 from synchro_ros.ros.twin_core import parse_report
 
@@ -36,7 +37,7 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``synchro_shift``."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog='synchro_shift',
         description='Send a shift (knob force profile) to a synchro_twin, wait for engaged, '
                     'clash or a timeout, and print the shift report. Exit code 0 engaged, '
@@ -224,6 +225,7 @@ def exit_code(status: Optional[DiagnosticStatus]) -> int:
     return EXIT_ENGAGED if outcome == 'engaged' else EXIT_CLASH
 
 
+@pipe_safe
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_shift``; see :func:`build_parser` and :func:`exit_code`."""
     argv = list(sys.argv if argv is None else ['synchro_shift', *argv])

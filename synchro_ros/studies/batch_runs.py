@@ -18,7 +18,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, TextI
 
 import numpy as np
 
-from synchro_ros.errors import ConfigError
+from synchro_ros.errors import ConfigError, OutputError
 from synchro_ros.model import (InitialState, make_profile, param_specs, REPORT_KEYS,
                                simulate, SynchroParams, VelocityProfile)
 from synchro_ros.studies.common import csv_cell
@@ -364,7 +364,7 @@ def write_csv(path: str, recs: Sequence[Mapping[str, Any]]) -> None:
     """
     Write one row per run (empty cells for keys a run does not have).
 
-    :raises ConfigError: if the file cannot be written
+    :raises OutputError: if the file cannot be written
     """
     columns = column_names(recs)
     try:
@@ -374,7 +374,7 @@ def write_csv(path: str, recs: Sequence[Mapping[str, Any]]) -> None:
             for rec in recs:
                 writer.writerow([csv_cell(rec.get(k)) for k in columns])
     except OSError as err:
-        raise ConfigError(f'cannot write --csv {path!r}: {err.strerror}') from None
+        raise OutputError(f'cannot write --csv {path!r}: {err.strerror}') from None
 
 
 def _json_safe(value: Any) -> Any:

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
-from synchro_ros.errors import ConfigError
+from synchro_ros.errors import OutputError
 from synchro_ros.io.config import load_preset, Preset
 from synchro_ros.model import SynchroParams
 
@@ -100,7 +100,7 @@ def write_csv(result: StudyResult, path: str) -> None:
     """
     Write the study rows to ``path`` in ``result.columns`` order.
 
-    :raises ConfigError: if the file cannot be written
+    :raises OutputError: if the file cannot be written
     """
     try:
         with open(path, 'w', newline='') as out:
@@ -109,7 +109,7 @@ def write_csv(result: StudyResult, path: str) -> None:
             for row in result.rows:
                 writer.writerow([csv_cell(row.get(c)) for c in result.columns])
     except OSError as err:
-        raise ConfigError(f'cannot write {path!r}: {err.strerror}') from None
+        raise OutputError(f'cannot write {path!r}: {err.strerror}') from None
 
 
 def report_value(report: Optional[Mapping[str, Any]], key: str) -> Optional[float]:
