@@ -234,3 +234,45 @@ def test_console_scripts_exit_2_on_a_damaged_file(tmp_path, shift_session):
                               text=True, timeout=60)
         assert proc.returncode == 2, (argv, proc.stderr)
         assert proc.stderr.count('\n') == 1 and 'Traceback' not in proc.stderr
+
+
+def test_a_closed_stdout_ends_every_tool_quietly(tmp_path, shift_session):
+    """``synchro_info FILE | head -1``: the reader is gone before the output comes."""
+    bindir = Path(sys.executable).parent
+    for argv in (['synchro_info', str(shift_session)], ['synchro_sim', '--json'],
+                 ['synchro_replay', str(shift_session), '--resimulate']):
+        proc = subprocess.Popen([str(bindir / argv[0]), *argv[1:]], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        proc.stdout.close()
+        err = proc.stderr.read()
+        assert proc.wait(timeout=60) == 0, (argv, err)
+        assert err == '', (argv, err)
+
+
+def test_layers_offline_modules_hold_no_cli_code_and_no_cycle():
+    import ast
+    import synchro_ros
+    root = Path(synchro_ros.__file__).parent
+
+    def imports(path):
+        tree = ast.parse(path.read_text())
+        return {node.module for node in ast.walk(tree)
+                if isinstance(node, ast.ImportFrom) and node.module} | {
+            f'synchro_ros.cli.{alias.name}' for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom) and node.module == 'synchro_ros.cli'
+            for alias in node.names}
+    for path in (root / 'io').glob('*.py'):
+        text = path.read_text()
+        assert 'argparse' not in text and 'sys.exit' not in text and 'print(' not in text, \
+            path.name
+        assert not any(m.startswith(('synchro_ros.cli', 'synchro_ros.ros'))
+                       for m in imports(path)), path.name
+    assert 'synchro_ros.cli.sim' not in imports(root / 'cli' / 'sim_batch.py')
+    assert 'synchro_ros.cli.sim_batch' in imports(root / 'cli' / 'sim.py')
+    recorder = imports(root / 'ros' / 'session_recorder.py')
+    assert not any('record_node' in m or m.startswith('synchro_ros.cli') for m in recorder)
+    from synchro_ros.io import cdr, session_reader
+    assert session_reader.decode_diagnostic_status is cdr.decode_diagnostic_status
+    status = cdr.decode_diagnostic_status(cdr.encode_diagnostic_status(1, 'n', 'm', 'h',
+                                                                       [('k', 'v')]))
+    assert (status.level, status.name, status.values) == (1, 'n', [('k', 'v')])
