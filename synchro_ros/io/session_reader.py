@@ -78,8 +78,10 @@ class RecordedMessage:
 
 def short_reason(exc: BaseException, limit: int = 160) -> str:
     """Return ``Type: message`` of an exception on one line, at most ``limit`` chars."""
-    text = ' '.join(str(exc).split()) or type(exc).__name__
-    if not isinstance(exc, SessionFileError):
+    text = ' '.join(str(exc).split())
+    if not text or text == type(exc).__name__:
+        text = type(exc).__name__
+    elif not isinstance(exc, SessionFileError):
         text = f'{type(exc).__name__}: {text}'
     return text if len(text) <= limit else text[:limit - 3] + '...'
 
@@ -106,6 +108,10 @@ def _reader(stream, path: Path):
     with damaged(path, 'not an MCAP file'):
         if stream.read(8) != MAGIC:
             raise SessionFileError(f'{path} is not an MCAP file (bad magic)')
+        size = stream.seek(0, 2)
+        if size < 2 * len(MAGIC) + 9:
+            raise SessionFileError(f'{path} is cut short: {size} bytes, no complete record '
+                                   'after the magic')
         stream.seek(0)
         return make_reader(stream, validate_crcs=True)
 
@@ -125,15 +131,14 @@ def read_summary(path: Path) -> SessionSummary:
             header = reader.get_header()
             summary = reader.get_summary()
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            if summary is None or summary.statistics is None:
+                return _scan_summary(path, header, metadata)
+            return _indexed_summary(path, header, summary, metadata)
         except DECODE_ERRORS as exc:
             raise SessionFileError(
                 f'{path} is incomplete or damaged ({short_reason(exc)}); if its recorder '
                 f'was killed, salvage it with: synchro_info --recover {path} OUT.mcap'
             ) from None
-        with damaged(path, 'summary'):
-            if summary is None or summary.statistics is None:
-                return _scan_summary(path, header, metadata)
-            return _indexed_summary(path, header, summary, metadata)
 
 
 def _indexed_summary(path: Path, header, summary, metadata) -> SessionSummary:
