@@ -86,6 +86,18 @@ def replay_qos(offered_qos_yaml: str) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+def _check_timing(rate: float, start_offset_s: float, clock_hz: float,
+                  max_gap_s: float) -> None:
+    """Raise ConfigError unless the playback options are finite and in range."""
+    if not 0.0 < rate < math.inf:
+        raise ConfigError(f'--rate must be > 0 and finite, got {rate}')
+    if not (0.0 <= start_offset_s < 1e9 and 0.0 <= clock_hz <= 1e4):
+        raise ConfigError('--start-offset must be in [0, 1e9) s and --clock in '
+                          '[0, 10000] Hz')
+    if not 0.0 < max_gap_s < math.inf:
+        raise ConfigError(f'--max-gap must be > 0 and finite, got {max_gap_s}')
+
+
 class SessionPlayer:
     """Publish the messages of one session file with their recorded timing."""
 
@@ -105,13 +117,7 @@ class SessionPlayer:
         :raises SessionFileError: if the file cannot be read.
         :raises ConfigError: for a bad rate, offset, clock rate or gap.
         """
-        if not 0.0 < rate < math.inf:
-            raise ConfigError(f'--rate must be > 0 and finite, got {rate}')
-        if not (0.0 <= start_offset_s < 1e9 and 0.0 <= clock_hz <= 1e4):
-            raise ConfigError('--start-offset must be in [0, 1e9) s and --clock in '
-                              '[0, 10000] Hz')
-        if not 0.0 < max_gap_s < math.inf:
-            raise ConfigError(f'--max-gap must be > 0 and finite, got {max_gap_s}')
+        _check_timing(rate, start_offset_s, clock_hz, max_gap_s)
         self._max_gap_ns = int(max_gap_s * _NS)
         self.gaps_cut = 0
         self._node = node
