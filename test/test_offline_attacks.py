@@ -276,3 +276,13 @@ def test_layers_offline_modules_hold_no_cli_code_and_no_cycle():
     status = cdr.decode_diagnostic_status(cdr.encode_diagnostic_status(1, 'n', 'm', 'h',
                                                                        [('k', 'v')]))
     assert (status.level, status.name, status.values) == (1, 'n', [('k', 'v')])
+
+
+def test_synchro_info_stays_light():
+    """synchro_info and --recover load neither the model (numba) nor rclpy."""
+    code = ('import sys, synchro_ros.cli.info; '
+            "print(sorted(m for m in sys.modules if m.startswith(('synchro_ros.model', "
+            "'numba', 'rclpy'))))")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == '[]', out.stdout + out.stderr

@@ -12,8 +12,7 @@ from pathlib import Path
 import sys
 from typing import Dict, List, Optional, Sequence
 
-from synchro_ros.cli.args import Parser
-from synchro_ros.console import pipe_safe
+from synchro_ros.console import Parser, pipe_safe
 from synchro_ros.errors import SynchroError
 from synchro_ros.io import session_reader
 
