@@ -12,6 +12,7 @@ from pathlib import Path
 import sys
 from typing import Dict, List, Optional, Sequence
 
+from synchro_ros.console import Parser, pipe_safe
 from synchro_ros.errors import SynchroError
 from synchro_ros.io import session_reader
 
@@ -106,7 +107,7 @@ def format_text(info: Dict[str, object]) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``synchro_info``."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog='synchro_info',
         description='Summarise an MCAP session: topics, types, counts, duration, '
                     'compression and, for synchro sessions, each shift with its report.')
@@ -117,19 +118,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@pipe_safe
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Run ``synchro_info``; return the exit status."""
+    """Run ``synchro_info``; return the exit status (2: the file is damaged or unreadable)."""
     args = build_parser().parse_args(argv)
     try:
         if args.recover:
             report = session_reader.recover(Path(args.file), Path(args.recover))
-            print(f'recovered {report.message_count} messages into {report.path} '
-                  f'({report.dropped_bytes} damaged bytes dropped)')
+            print(f'recovered {report.message_count} messages in {report.chunks_kept} intact '
+                  f'chunk(s) into {report.path}; lost {report.dropped_bytes} damaged bytes '
+                  f'in {report.damaged_regions} region(s)')
             return 0
-        info = summary_dict(session_reader.read_summary(Path(args.file)))
+        path = Path(args.file)
+        summary = session_reader.read_summary(path)
+        session_reader.verify(path)
+        info = summary_dict(summary)
     except SynchroError as exc:
         print(f'synchro_info: {exc}', file=sys.stderr)
-        return 1
+        return 2
     print(json.dumps(info, indent=2) if args.json else format_text(info))
     return 0
 

@@ -2,7 +2,7 @@
 Record sessions inside ``synchro_twin``.
 
 The ``recording.*`` parameters and the ``~/start_recording`` / ``~/stop_recording``
-services around :class:`~synchro_ros.ros.record_node.SessionRecorder`.
+services around :class:`~synchro_ros.ros.session_recorder.SessionRecorder`.
 
 A recording error never stops the twin: it shows as ERROR in ``/diagnostics`` and in
 the service response.
@@ -18,7 +18,7 @@ from synchro_ros.errors import ConfigError
 from synchro_ros.io import cdr, topic_qos, twin_session
 from synchro_ros.io.session_writer import session_metadata, WriterConfig
 from synchro_ros.ros import twin_params as tp
-from synchro_ros.ros.record_node import SessionRecorder
+from synchro_ros.ros.session_recorder import SessionRecorder
 from synchro_ros.ros.twin_state import mesh_angle, TwinState
 
 
