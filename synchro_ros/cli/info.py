@@ -14,10 +14,9 @@ from typing import Dict, List, Optional, Sequence
 
 from synchro_ros.console import Parser, pipe_safe
 from synchro_ros.errors import SynchroError
-from synchro_ros.io import session_reader
+from synchro_ros.io import session_reader, topic_qos
 
 SHIFT_REPORT_TYPE = 'diagnostic_msgs/msg/DiagnosticStatus'
-LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
 
 def shift_reports(summary: session_reader.SessionSummary) -> List[Dict[str, object]]:
@@ -38,7 +37,7 @@ def shift_reports(summary: session_reader.SessionSummary) -> List[Dict[str, obje
         reports.append({
             'topic': msg.topic,
             'time_s': (msg.log_time_ns - summary.start_ns) / 1e9,
-            'level': LEVELS.get(status.level, str(status.level)),
+            'level': topic_qos.LEVEL_NAMES.get(status.level, str(status.level)),
             'name': status.name,
             'message': status.message,
             'values': dict(status.values),

@@ -10,21 +10,16 @@ Log times are simulation times.
 from pathlib import Path
 from typing import Any, List, Mapping, Optional
 
-from synchro_ros.io import cdr, twin_session
-from synchro_ros.io.qos_yaml import QosProfile, to_yaml
+from synchro_ros.io import cdr, topic_qos, twin_session
 from synchro_ros.io.session_writer import session_metadata, SessionWriter, WriterConfig
 from synchro_ros.model import FORCE_NAMES, InitialState, SimulationResult, SynchroParams
 
 NODE = '/synchro_sim'
-_LATCHED = to_yaml([QosProfile(depth=1, durability='transient_local')])
-_STREAM = to_yaml([QosProfile(depth=10)])
-_LEVEL_BYTES = {'OK': 0, 'WARN': 1, 'ERROR': 2}
 
 
 def report_message(report: Mapping[str, Any], node: str = NODE) -> bytes:
     """Return the ``shift_report`` DiagnosticStatus of a shift report."""
-    outcome = str(report.get('outcome', ''))
-    level = _LEVEL_BYTES[twin_session.REPORT_LEVELS.get(outcome, 'WARN')]
+    level = topic_qos.outcome_level(str(report.get('outcome', '')))
     return cdr.encode_diagnostic_status(level, f'{node}/shift',
                                         twin_session.report_summary(report),
                                         node.strip('/'), twin_session.report_items(report))
@@ -52,9 +47,10 @@ def write_simulation(path: Path, result: SimulationResult, params: SynchroParams
                    twin_session.CONFIG_QOS),
                   (twin_session.command_topic(NODE), twin_session.COMMAND_TYPE,
                    twin_session.COMMAND_QOS),
-                  ('/joint_states', 'sensor_msgs/msg/JointState', _STREAM),
-                  ('/phase', 'std_msgs/msg/String', _LATCHED),
-                  ('/shift_report', 'diagnostic_msgs/msg/DiagnosticStatus', _LATCHED))
+                  ('/joint_states', 'sensor_msgs/msg/JointState', topic_qos.STREAM_YAML),
+                  ('/phase', 'std_msgs/msg/String', topic_qos.LATCHED_YAML),
+                  ('/shift_report', 'diagnostic_msgs/msg/DiagnosticStatus',
+                   topic_qos.LATCHED_YAML))
         for topic, type_name, qos in topics:
             writer.add_topic(topic, type_name, qos)
         writer.add_message(topics[0][0], twin_session.encode_config(

@@ -8,7 +8,6 @@ tools and the session files, whose channel metadata carries the offered profiles
 from typing import Dict
 
 from synchro_ros.io.qos_yaml import QosProfile, to_yaml
-from synchro_ros.io.twin_session import REPORT_LEVELS
 
 # What the twin offers and asks for, per kind of topic.
 STREAM = QosProfile(depth=10)                                    # joint_states
@@ -24,8 +23,10 @@ RELIABLE_COMMAND = QosProfile(depth=10)
 STREAM_YAML = to_yaml([STREAM])
 LATCHED_YAML = to_yaml([LATCHED])
 
-# diagnostic_msgs/DiagnosticStatus levels.
+# diagnostic_msgs/DiagnosticStatus levels, and the level of each shift outcome.
 LEVELS: Dict[str, int] = {'OK': 0, 'WARN': 1, 'ERROR': 2, 'STALE': 3}
+LEVEL_NAMES: Dict[int, str] = {number: name for name, number in LEVELS.items()}
+REPORT_LEVELS: Dict[str, str] = {'engaged': 'OK', 'aborted': 'WARN', 'clash': 'ERROR'}
 
 
 def outcome_level(outcome: str) -> int:

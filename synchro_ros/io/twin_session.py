@@ -177,9 +177,6 @@ def decode_command(data: bytes) -> Tuple[float, float, float, float]:
     return t, dt, knob, vel
 
 
-REPORT_LEVELS = {'engaged': 'OK', 'aborted': 'WARN', 'clash': 'ERROR'}
-
-
 def format_value(value: Any) -> str:
     """
     Return a report value as KeyValue text.
