@@ -20,7 +20,7 @@ from synchro_ros.model import Command, StepResult, Synchronizer
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 STAMP_MATCH_S = 1e-7
-MAX_STEPS = 10_000_000   # model steps one re-simulation may take (about 10 min)
+MAX_STEPS = 10_000_000   # model steps one re-simulation may take (a minute or more)
 
 
 @dataclass
