@@ -194,6 +194,10 @@ def test_yaml_alias_bomb_is_refused_without_expanding(tmp_path, capsys):
     assert len(err) < 400
     with pytest.raises(ConfigError, match='anchors and aliases'):
         config.load_yaml(bomb, 'params file')
+    # The twin's params_file goes through the same loader.
+    from synchro_ros.ros import twin_params
+    with pytest.raises(ConfigError, match='anchors and aliases'):
+        twin_params.load_params_file(bomb)
 
 
 def test_yaml_size_type_and_encoding_errors_are_one_line(tmp_path, capsys):

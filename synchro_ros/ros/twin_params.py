@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any, Dict, Iterable, Mapping, Optional, Tuple
 
 from synchro_ros.errors import ConfigError
+from synchro_ros.io.config import load_yaml
 from synchro_ros.model import InitialState, param_specs, ParamSpec, SynchroParams
-import yaml
 
 # When a change made at run time takes effect.
 NOW, RESET, START = 'now', 'at the next reset', 'at start only'
@@ -294,10 +294,7 @@ def load_params_file(path: Path, node_names: Iterable[str] = ('synchro_twin',)) 
     :return: parameter name -> value; nested mappings become dotted names.
     :raises ConfigError: for an unreadable or malformed file, or unknown parameters.
     """
-    try:
-        doc = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as err:
-        raise ConfigError(f'cannot read params file {str(path)!r}: {err}') from None
+    doc = load_yaml(path, 'params file') or {}
     if not isinstance(doc, dict):
         raise ConfigError(f'params file {str(path)!r} is not a mapping')
     out: Dict[str, Any] = {}
