@@ -16,9 +16,13 @@ Prints, measured side by side in one run:
   first joint_states whose sleeve effort shows it (rigid linkage), p50/p99;
 - the real-time factor while another process floods ``shift_force``.
 
+``--load N`` runs N busy-loop processes beside the twin for the whole benchmark (a
+loaded machine, reproducibly); ``--only latency`` (or ``burst``) measures that alone.
+
 Run: ``AMENT_PREFIX_PATH=.venv ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=85
 .venv/bin/python benchmarks/bench_twin.py [--rtf-duration 30] [--duration-1k 60]
-[--window 10] [--rounds 2]``. The machine load is printed with the figures.
+[--window 10] [--rounds 2] [--load N]
+[--only latency|burst]``. The machine load is printed with the figures.
 """
 
 import argparse
@@ -40,6 +44,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 STAMP = struct.Struct('<iI')
+EFFORT = struct.Struct('<d')
 JOINTS = ['clutch_gear', 'synchro_ring', 'sleeve', 'output_shaft', 'driveline']
 
 
@@ -91,7 +96,7 @@ class Probe:
     """Subscriber and command publisher in a private context."""
 
     def __init__(self, topic: str, command_topic: Optional[str] = None,
-                 raw: bool = False) -> None:
+                 raw: bool = False, depth: int = 100) -> None:
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node('bench_probe', context=self.ctx)
@@ -101,7 +106,7 @@ class Probe:
         # raw: only the stamp is read from the CDR bytes, so the probe (Python too, on
         # the same cores) costs less and disturbs the intervals it measures less.
         self.node.create_subscription(JointState, topic,
-                                      self._on_raw if raw else self._on_msg, 100, raw=raw)
+                                      self._on_raw if raw else self._on_msg, depth, raw=raw)
         self.pub = self.node.create_publisher(Float64, command_topic, 10) \
             if command_topic else None
 
@@ -112,7 +117,9 @@ class Probe:
 
     def _on_raw(self, data: bytes) -> None:
         sec, nanosec = STAMP.unpack_from(data, 4)   # after the CDR encapsulation header
-        self.samples.append((time.perf_counter(), sec + nanosec * 1e-9, 0.0))
+        # The twin's effort array (5 doubles) ends the message: effort[2] is the sleeve's.
+        effort = EFFORT.unpack_from(data, len(data) - 24)[0]
+        self.samples.append((time.perf_counter(), sec + nanosec * 1e-9, effort))
 
     def spin_for(self, seconds: float) -> None:
         end = time.perf_counter() + seconds
@@ -163,7 +170,9 @@ def measure_latency(samples: int, rate_hz: float) -> Dict[str, float]:
     """Command-to-effect latency from this process to the twin and back [ms]."""
     proc = start(twin_cmd('/bench_lat', f'publish_rate_hz:={rate_hz}',
                           'model.linkage.stiffness_n_per_m:=0.0', 'command_timeout_s:=0.0'))
-    probe = Probe('/bench_lat/joint_states', '/bench_lat/shift_force')
+    # Raw and a short queue: a probe that falls behind 1000 JointState/s on a loaded
+    # machine would otherwise measure its own backlog (~100 ms at depth 100).
+    probe = Probe('/bench_lat/joint_states', '/bench_lat/shift_force', raw=True, depth=2)
     latencies = []
     try:
         probe.wait_first()
@@ -270,9 +279,10 @@ def instrumented_twin(stats_path: str, ros_args: List[str]) -> int:
     stamps: List[float] = []
     advance = twin_node.TwinNode._advance
 
-    def timed_advance(self, command) -> None:
-        advance(self, command)
+    def timed_advance(self, command) -> bool:
+        done = advance(self, command)
         stamps.append(time.perf_counter())
+        return done
 
     twin_node.TwinNode._advance = timed_advance
     code = twin_node.main(ros_args)
@@ -327,12 +337,53 @@ def main() -> int:
     parser.add_argument('--latency-samples', type=int, default=200)
     parser.add_argument('--rounds', type=int, default=2,
                         help='interleaved rounds of the CPU comparisons')
+    parser.add_argument('--load', type=int, default=0,
+                        help='busy-loop processes beside the twin')
+    parser.add_argument('--only', choices=['latency', 'burst'], help='only this measurement')
     parser.add_argument('--bare-publisher', nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.bare_publisher:
         return bare_publisher(float(args.bare_publisher[0]), args.bare_publisher[1])
+    # Each in a session of its own, as independent work is: with autogroup scheduling a
+    # session shares one CPU share, and busy loops in the benchmark's own session would
+    # load the probe, not the machine.
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass'],
+                             start_new_session=True) for _ in range(args.load)]
+    try:
+        if busy:
+            time.sleep(5.0)     # let the load average show them
+        return run_all(args)
+    finally:
+        for proc in busy:
+            proc.kill()
+            proc.wait()
+
+
+def print_latency(samples: int) -> None:
+    """Measure and print the command-to-effect latency at 1 kHz."""
+    lat = measure_latency(samples, 1000.0)
+    print(f'command-to-effect latency at 1 kHz ({lat["n"]} samples): p50 {lat["p50_ms"]:.2f} '
+          f'ms, p99 {lat["p99_ms"]:.2f} ms, max {lat["max_ms"]:.1f} ms; load {load()}',
+          flush=True)
+
+
+def print_burst(window_s: float) -> None:
+    """Measure and print the real-time factor under a command flood."""
+    burst = measure_burst(window_s)
+    print(f'command burst of {burst["rate"]:.0f} commands/s from another process: twin '
+          f'real-time factor {burst["rtf"]:.4f}; load {load()}', flush=True)
+
+
+def run_all(args: argparse.Namespace) -> int:
+    """Run the measurements asked for and print the figures."""
     print(f'synchro_twin benchmark (ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}, '
-          f'{os.cpu_count()} CPUs, load {load()})', flush=True)
+          f'{os.cpu_count()} CPUs, {args.load} busy loops beside, load {load()})', flush=True)
+    if args.only == 'latency':
+        print_latency(args.latency_samples)
+        return 0
+    if args.only == 'burst':
+        print_burst(args.window)
+        return 0
     r = measure_stream(twin_cmd('/bench500', 'publish_rate_hz:=500'), '/bench500/joint_states',
                        args.rtf_duration)
     print(f'real-time factor over {args.rtf_duration:g} s at 500 Hz: {r["rtf"]:.4f} '
@@ -366,12 +417,8 @@ def main() -> int:
           f'{rec["cpu"] / plain["cpu"] - 1:+.1%} against the twin without (goal <= +30 %), '
           f'{100 * (rec["cpu"] - plain["cpu"]):+.1f} points; rtf {rec["rtf"]:.4f}, p99 '
           f'{rec["p99_ms"]:.3f} ms, {rec["mb"]:.1f} MB written; load {load()}', flush=True)
-    lat = measure_latency(args.latency_samples, 1000.0)
-    print(f'command-to-effect latency at 1 kHz ({lat["n"]} samples): p50 {lat["p50_ms"]:.2f} '
-          f'ms, p99 {lat["p99_ms"]:.2f} ms, max {lat["max_ms"]:.1f} ms', flush=True)
-    burst = measure_burst(args.window)
-    print(f'command burst of {burst["rate"]:.0f} commands/s from another process: twin '
-          f'real-time factor {burst["rtf"]:.4f}; load {load()}', flush=True)
+    print_latency(args.latency_samples)
+    print_burst(args.window)
     if statistics.fmean([r['rtf'], twin['rtf']]) < 0.99:
         print('note: the twin fell behind real time on this machine', flush=True)
     return 0

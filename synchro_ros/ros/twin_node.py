@@ -21,11 +21,13 @@ from typing import Any, Callable, List, Optional, Sequence
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.type_support import check_is_valid_msg_type
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -156,7 +158,6 @@ class TwinNode(TwinControl, Node):
         # (500-1000 times a second): go without the default ones (they only log). A
         # best-effort volatile subscription is compatible with every publisher anyway.
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
-        quiet_sub = SubscriptionEventCallbacks(use_default_callbacks=False)
         self.pub_joints = self.create_publisher(JointState, 'joint_states', JOINT_QOS,
                                                 event_callbacks=quiet)
         self.pub_phase = self.create_publisher(String, 'phase', LATCHED, event_callbacks=quiet)
@@ -167,10 +168,15 @@ class TwinNode(TwinControl, Node):
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS,
                                                event_callbacks=quiet) \
             if self.values['clock.publish'] else None
-        self.create_subscription(Float64, 'shift_force', self.locked(self._on_force),
-                                 COMMAND_QOS, event_callbacks=quiet_sub)
-        self.create_subscription(Float64, 'sleeve_velocity', self.locked(self._on_velocity),
-                                 COMMAND_QOS, event_callbacks=quiet_sub)
+        # Commands are taken by the stepping thread at each tick, not by the executor: on
+        # a loaded machine the executor's wake-up, the GIL and the lock hand-off made the
+        # command path starve (bench_twin --load 4: p99 250-300 ms).
+        check_is_valid_msg_type(Float64)   # loads the type support
+        with self.handle:
+            self._command_subs = [
+                (kind, _rclpy.Subscription(self.handle, Float64, topic,
+                                           COMMAND_QOS.get_c_qos_profile()))
+                for kind, topic in (('force', 'shift_force'), ('velocity', 'sleeve_velocity'))]
         self.create_service(Trigger, '~/reset', self.locked(self._on_reset))
         self.create_service(SetBool, '~/pause', self.locked(self._on_pause))
 
@@ -201,11 +207,15 @@ class TwinNode(TwinControl, Node):
         # second).
         return self.get_clock().now().nanoseconds if self._use_sim_time else time.time_ns()
 
-    def _on_force(self, msg: Float64) -> None:
-        self._offer('force', msg.data)
-
-    def _on_velocity(self, msg: Float64) -> None:
-        self._offer('velocity', msg.data)
+    def _take_commands(self) -> None:
+        # Everything queued (at most the QoS depth), in order: the last valid one stays.
+        for kind, sub in self._command_subs:
+            with sub:
+                for _ in range(COMMAND_QOS.depth):
+                    taken = sub.take_message(Float64, False)
+                    if taken is None:
+                        break
+                    self._offer(kind, taken[0].data)
 
     def _offer(self, kind: str, value: float) -> None:
         if not self.commands.offer(kind, value, self._now_s()):
@@ -224,6 +234,7 @@ class TwinNode(TwinControl, Node):
                                 ''.join(traceback.format_exception(exc)).rstrip())
 
     def _tick(self) -> None:
+        self._take_commands()
         now = self._now_s()
         if self.paused or self.sync.status != 'running':
             self._publish_clock()
@@ -238,10 +249,10 @@ class TwinNode(TwinControl, Node):
         sched = self.scheduler
         due = -1 if sched is None else sched.due(now)   # -1: as many as the budget allows
         deadline = now + (FAST_BUDGET_S if sched is None else TICK_BUDGET * self._loop.period_s)
-        taken = 0
+        taken, sync = 0, self.sync
         while taken != due and (taken == 0 or self._now_s() < deadline):
             self.lock.hand_off()
-            if not (self._may_step(sched) and self._advance(command)):
+            if not (self._may_step(sched, sync) and self._advance(command)):
                 break
             taken += 1
         if sched is not None:
@@ -256,9 +267,10 @@ class TwinNode(TwinControl, Node):
         self.meter.add(now, self.sim_ns * 1e-9)
         self._publish_clock()
 
-    def _may_step(self, sched: Optional[core.RealTimeScheduler]) -> bool:
-        # Nothing changed under the tick while it handed the lock off.
-        return (self.sync.status == 'running' and not self.paused
+    def _may_step(self, sched: Optional[core.RealTimeScheduler], sync: Synchronizer) -> bool:
+        # Nothing changed under the tick (reset, pause, rates, stop) while it handed the
+        # lock off: the tick's command and schedule still hold.
+        return (sync is self.sync and sync.status == 'running' and not self.paused
                 and sched is self.scheduler and not self._loop.stopping)
 
     def _advance(self, command: Command) -> bool:
@@ -327,6 +339,8 @@ class TwinNode(TwinControl, Node):
     def destroy_node(self) -> None:
         """Stop stepping, then destroy the node (a recording is finished by close())."""
         self._loop.stop()
+        for _, sub in self._command_subs:
+            sub.destroy_when_not_in_use()
         super().destroy_node()
 
 
