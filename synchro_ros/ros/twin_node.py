@@ -368,8 +368,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         for namespace in namespaces or [None]:
             nodes.append(TwinNode() if namespace is None else TwinNode(namespace=namespace))
-    except SynchroError as err:
-        print(f'synchro_twin: {err}', file=sys.stderr)
+    except (SynchroError, _rclpy.RCLError) as err:
+        # RCLError: rcl cannot make the node (e.g. security asked of a DDS without it).
+        print(f'synchro_twin: {" ".join(str(err).split())}', file=sys.stderr)
         for node in nodes:
             node.close()
             node.destroy_node()
