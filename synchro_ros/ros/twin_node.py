@@ -380,12 +380,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     for node in nodes:
         executor.add_node(node)
     core.settle_gc()
+    nodes[0].create_timer(0.2, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
     duplicates = None if allow_duplicate else core.DuplicateCheck(
         [node.get_fully_qualified_name() for node in nodes], DUPLICATE_WINDOW_S)
     try:
         # No timeout: with one, rclpy builds and destroys a timeout Timer on every
-        # wake-up. The 1 Hz diagnostics timer wakes the loop, so a signal or a failed
-        # stepping thread is seen within a second.
+        # wake-up. A 5 Hz timer doing nothing wakes the loop, so a signal or a failed
+        # stepping thread is seen within 0.2 s.
         while not stop.is_set() and not any(node.failure for node in nodes):
             if duplicates is None:
                 executor.spin_once()
