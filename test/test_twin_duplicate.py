@@ -6,11 +6,12 @@ import sys
 import time
 
 from synchro_ros.ros import twin_core as core
+from synchro_ros.ros import twin_guard
 from test_twin_graph import Probe, start_twin, stop_twin
 
 
 def test_duplicate_check_matches_fully_qualified_names() -> None:
-    check = core.DuplicateCheck(['/synchro_twin', '/a/synchro_twin'], window_s=0.0)
+    check = twin_guard.DuplicateCheck(['/synchro_twin', '/a/synchro_twin'], window_s=0.0)
     assert check.expired
     assert check.found([('synchro_twin', '/'), ('synchro_twin', '/b'),
                         ('synchro_twin', '/a'), ('probe', '/')]) == ''

@@ -15,6 +15,7 @@ from mcap.reader import make_reader
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
 from synchro_ros.ros import twin_core as core
+from synchro_ros.ros import twin_guard
 from test_twin_graph import DISCOVERY_S, Probe, start_twin, stop_twin
 
 
@@ -37,7 +38,7 @@ def test_steps_given_back_are_due_again() -> None:
 
 
 def test_the_holder_hands_the_lock_to_a_waiter_between_steps() -> None:
-    lock, stop, waits = core.HandOffLock(), threading.Event(), []
+    lock, stop, waits = twin_guard.HandOffLock(), threading.Event(), []
 
     def stepping() -> None:
         with lock:
@@ -64,8 +65,8 @@ def test_the_holder_hands_the_lock_to_a_waiter_between_steps() -> None:
 
 def test_sane_clock_ignores_steps_back_and_jumps_and_follows_the_rest() -> None:
     raw, steady = [0], [0]
-    clock = core.SaneClock(lambda: raw[0], max_jump_ns=10_000_000_000,
-                           steady_ns=lambda: steady[0])
+    clock = twin_guard.SaneClock(lambda: raw[0], max_jump_ns=10_000_000_000,
+                                 steady_ns=lambda: steady[0])
     readings = []
     for r, s in ((0, 0), (2**31 * 10**9, 1000), (0, 2000), (1000, 3000),   # jump, back
                  (30 * 10**9, 30 * 10**9),      # 30 s later on the steady clock too: no jump

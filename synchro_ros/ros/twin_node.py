@@ -21,10 +21,12 @@ from typing import Any, Callable, List, Optional, Sequence
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.type_support import check_is_valid_msg_type
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -32,10 +34,11 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
 from synchro_ros.errors import SynchroError
 from synchro_ros.io.twin_session import encode_joints, report_items, report_summary
-from synchro_ros.model import Command, Phase
+from synchro_ros.model import Command, Phase, Synchronizer
 from synchro_ros.model.jit import warm_up
 from synchro_ros.ros import qos
 from synchro_ros.ros import twin_core as core
+from synchro_ros.ros import twin_guard
 from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.twin_control import stamp, TwinControl
 from synchro_ros.ros.twin_params_ros import declare_all, expand_topics, topics_reason
@@ -45,7 +48,6 @@ from synchro_ros.ros.twin_state import TwinState
 FAST_PERIOD_S = 0.005   # real_time_factor 0: tick period ...
 FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick (the rest: executor)
 TICK_BUDGET = 0.8       # wall time stepping per tick / period; steps left are due again
-DUPLICATE_WINDOW_S = 4.0   # discovery time for a twin of the same name (FastDDS: 0.2-3 s)
 USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--allow-duplicate] '
          '[--ros-args '
          '-p NAME:=VALUE ... -r __ns:=/NAMESPACE --params-file FILE]\n'
@@ -85,9 +87,9 @@ class TwinNode(Node):
         self._schedule()
         # log_time is the ROS time of reception: simulation time when the twin is the
         # clock, the node's clock otherwise.
-        # Filtered (core.SaneClock): a peer's /clock cannot move session times backwards
+        # Filtered (twin_guard.SaneClock): a peer's /clock cannot move session times backwards
         # or jump them.
-        self.state.log_clock = core.SaneClock(
+        self.state.log_clock = twin_guard.SaneClock(
             (lambda: self.state.sim_ns) if values['clock.publish'] else self._ros_now_ns,
             round(values['clock.max_jump_s'] * 1e9))
         self.recording = TwinRecording(self, self.state, self.state.log_clock)
@@ -162,15 +164,18 @@ class TwinNode(Node):
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', qos.CLOCK,
                                                event_callbacks=quiet) \
             if self.state.values['clock.publish'] else None
+        # Commands are taken by the stepping thread at each tick, not by the executor: no
+        # executor wake-up, GIL hand-off or lock wait on the command path (reception to
+        # the step applying it: 0.1 ms p50, 0.4 ms p99 on a loaded machine).
+        check_is_valid_msg_type(Float64)   # loads the type support
+        with self.handle:
+            self._command_subs = [
+                (kind, _rclpy.Subscription(self.handle, Float64, topic,
+                                           qos.COMMAND.get_c_qos_profile()))
+                for kind, topic in (('force', 'shift_force'), ('velocity', 'sleeve_velocity'))]
 
     def _make_callbacks(self) -> None:
-        # A best-effort volatile subscription is compatible with every publisher.
-        quiet_sub = SubscriptionEventCallbacks(use_default_callbacks=False)
         control, recording = self.control, self.recording
-        self.create_subscription(Float64, 'shift_force', self.locked(self._on_force),
-                                 qos.COMMAND, event_callbacks=quiet_sub)
-        self.create_subscription(Float64, 'sleeve_velocity', self.locked(self._on_velocity),
-                                 qos.COMMAND, event_callbacks=quiet_sub)
         self.create_service(Trigger, '~/reset', self.locked(control.on_reset))
         self.create_service(SetBool, '~/pause', self.locked(control.on_pause))
         self.create_service(Trigger, '~/start_recording', self.locked(recording.on_start))
@@ -211,12 +216,6 @@ class TwinNode(Node):
         return self.get_clock().now().nanoseconds if self.state.use_sim_time \
             else time.time_ns()
 
-    def _on_force(self, msg: Float64) -> None:
-        self._offer('force', msg.data)
-
-    def _on_velocity(self, msg: Float64) -> None:
-        self._offer('velocity', msg.data)
-
     def _offer(self, kind: str, value: float) -> None:
         commands = self.state.commands
         if not commands.offer(kind, value, self._now_s()):
@@ -236,6 +235,7 @@ class TwinNode(Node):
 
     def _tick(self) -> None:
         twin = self.state
+        core.take_queued(self._command_subs, Float64, self._offer, qos.COMMAND.depth)
         now = self._now_s()
         if twin.paused or twin.sync.status != 'running':
             self._publish_clock()
@@ -250,10 +250,10 @@ class TwinNode(Node):
         sched = twin.scheduler
         due = -1 if sched is None else sched.due(now)   # -1: as many as the budget allows
         deadline = now + (FAST_BUDGET_S if sched is None else TICK_BUDGET * self._loop.period_s)
-        taken = 0
+        taken, sync = 0, twin.sync
         while taken != due and (taken == 0 or self._now_s() < deadline):
             twin.lock.hand_off()
-            if not (self._may_step(sched) and self._advance(command)):
+            if not (self._may_step(sched, sync) and self._advance(command)):
                 break
             taken += 1
         if sched is not None:
@@ -268,10 +268,11 @@ class TwinNode(Node):
         twin.meter.add(now, twin.sim_ns * 1e-9)
         self._publish_clock()
 
-    def _may_step(self, sched: Optional[core.RealTimeScheduler]) -> bool:
-        # Nothing changed under the tick while it handed the lock off.
+    def _may_step(self, sched: Optional[core.RealTimeScheduler], sync: Synchronizer) -> bool:
+        # Nothing changed under the tick (reset, pause, rates, stop) while it handed the
+        # lock off: the tick's command and schedule still hold.
         twin = self.state
-        return (twin.sync.status == 'running' and not twin.paused
+        return (sync is twin.sync and sync.status == 'running' and not twin.paused
                 and sched is twin.scheduler and not self._loop.stopping)
 
     def _advance(self, command: Command) -> bool:
@@ -344,6 +345,8 @@ class TwinNode(Node):
     def destroy_node(self) -> None:
         """Stop stepping, then destroy the node (a recording is finished by close())."""
         self._loop.stop()
+        for _, sub in self._command_subs:
+            sub.destroy_when_not_in_use()
         super().destroy_node()
 
 
@@ -359,7 +362,7 @@ def make_twins(namespaces: Optional[List[str]]) -> List[TwinNode]:
     try:
         for namespace in namespaces or [None]:
             nodes.append(TwinNode() if namespace is None else TwinNode(namespace=namespace))
-    except SynchroError:
+    except (SynchroError, _rclpy.RCLError):
         for node in nodes:
             node.close()
             node.destroy_node()
@@ -389,8 +392,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
         nodes = make_twins(namespaces)
-    except SynchroError as err:
-        print(f'synchro_twin: {err}', file=sys.stderr)
+    except (SynchroError, _rclpy.RCLError) as err:
+        # RCLError: rcl cannot make the node (e.g. security asked of a DDS without it).
+        print(f'synchro_twin: {" ".join(str(err).split())}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     for node in nodes:
@@ -399,22 +403,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     for node in nodes:
         executor.add_node(node)
     core.settle_gc()
-    duplicates = None if allow_duplicate else core.DuplicateCheck(
-        [node.get_fully_qualified_name() for node in nodes], DUPLICATE_WINDOW_S)
+    # A 5 Hz timer doing nothing wakes the loop: a signal or a failed stepping thread is
+    # seen within 0.2 s.
+    nodes[0].create_timer(0.2, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    duplicates = None if allow_duplicate else twin_guard.DuplicateCheck(
+        [node.get_fully_qualified_name() for node in nodes])
     try:
-        # No timeout: with one, rclpy builds and destroys a timeout Timer on every
-        # wake-up. The 1 Hz diagnostics timer wakes the loop, so a signal or a failed
-        # stepping thread is seen within a second.
-        while not stop.is_set() and not any(node.failure for node in nodes):
-            if duplicates is None:
-                executor.spin_once()
-                continue
-            executor.spin_once(timeout_sec=0.05)
-            refusal = duplicates.found(nodes[0].get_node_names_and_namespaces())
-            if refusal:
-                print(f'synchro_twin: {refusal}', file=sys.stderr)
-                return 2
-            duplicates = None if duplicates.expired else duplicates
+        refusal = twin_guard.spin(executor, nodes, stop, duplicates)
+        if refusal:
+            print(f'synchro_twin: {refusal}', file=sys.stderr)
+            return 2
     finally:
         for node in nodes:
             node.close()

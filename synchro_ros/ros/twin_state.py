@@ -14,8 +14,8 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 from synchro_ros.errors import ConfigError
 from synchro_ros.model import InitialState, Synchronizer, SynchroParams
 from synchro_ros.ros import twin_params as tp
-from synchro_ros.ros.twin_core import (CommandFilter, HandOffLock, RateMeter, RealTimeScheduler,
-                                       SaneClock)
+from synchro_ros.ros.twin_core import CommandFilter, RateMeter, RealTimeScheduler
+from synchro_ros.ros.twin_guard import HandOffLock, SaneClock
 
 
 def mesh_angle(values: Mapping[str, Any]) -> Optional[float]:
