@@ -9,7 +9,10 @@ a few model options), steps one shift sample by sample through ``Synchronizer.st
 run the report (floats as ``repr``) and a SHA-256 of the sampled time series.
 
 Run: ``.venv/bin/python benchmarks/fingerprint_model.py > before.json``, change the
-code, run again and compare the two files (they must be equal byte for byte).
+code, run again and compare the two files (they must be equal byte for byte).  It
+runs the source tree with numba's cache in a directory named by a hash of the model's
+sources: numba's own cache does not notice a change in another module of the kernel
+(a cached ``stepper`` keeps the ``rhs`` it was compiled with).
 """
 
 import contextlib
@@ -23,7 +26,12 @@ import pathlib
 import sys
 import tempfile
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+_SOURCES = hashlib.sha256(b''.join(
+    f.read_bytes() for f in sorted((ROOT / 'synchro_ros' / 'model').glob('*.py'))))
+os.environ['NUMBA_CACHE_DIR'] = os.path.join(tempfile.gettempdir(),
+                                             'numba-' + _SOURCES.hexdigest()[:16])
 
 from synchro_ros.cli import sim as sim_cli  # noqa: E402
 from synchro_ros.io.config import load_preset  # noqa: E402

@@ -12,7 +12,10 @@ from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset
 from synchro_ros.model import (Command, FORCE_NAMES, Phase, RampProfile, simulate, StepProfile,
                                Synchronizer, VelocityProfile)
-from synchro_ros.model import jit
+from synchro_ros.model import jit, layout
+from synchro_ros.model.dynamics import in_dog_contact
+from synchro_ros.model.signs import direction, signum
+from synchro_ros.model.state import Force, V_SL
 from synchro_ros.model.transitions import EVENTS, GUARD_TABLE
 
 CAR = load_preset('passenger_car')
@@ -54,7 +57,7 @@ def test_advance_equals_step_and_leaves_forces_at_the_end_state():
     for name in ('returning', 'cone_stuck', 'detent_released', 'ring_mode', 'slip_sign',
                  'index_sign', 'mesh_offset_rad', 'knob_force_n', 'ring_deflection_m'):
         setattr(probe, name, getattr(b, name))
-    probe._eval(probe.y)
+    probe.evaluate()
     assert probe.f == b.f     # the forces returned are those of the end state
 
 
@@ -98,3 +101,58 @@ def test_kernel_is_compiled_and_plain_python_gives_the_same_shift():
             assert python[key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
         else:
             assert python[key] == value, key
+
+
+def test_kernel_slots_and_numbers_come_from_the_enums():
+    # The kernel compares with Phase and RingMode members and indexes with the slot
+    # classes; the tables around them must follow the same enums.
+    assert list(layout._PACK) + [layout.Par.VELOCITY_MODE, layout.Par.ELASTIC_LINKAGE] == list(
+        layout.Par)
+    for slots in (layout.Par, layout.Mode, layout.Cmd, layout.Aux, layout.Peak, Force):
+        assert [int(s) for s in slots] == list(range(len(slots))), slots
+    assert FORCE_NAMES == tuple(f.name.lower() for f in Force)
+    assert layout.RING_MODES == ('hub', 'free', 'gear')
+    assert [int(m) for m in layout.RingMode] == [0, 1, 2]
+    assert len(GUARD_TABLE) == len(Phase) and list(Phase) == list(range(len(Phase)))
+    sync = Synchronizer(CAR.params, CAR.initial, 0.05)
+    assert sync.P[layout.Par.J1] == CAR.params.input.inertia_kgm2
+    assert sync.P[layout.Par.VELOCITY_MODE] == 0.0
+    assert sync.j_hub_ring == CAR.params.output.inertia_kgm2 + CAR.params.ring.inertia_kgm2
+    for name in layout.RING_MODES:
+        sync.ring_mode = name
+        assert layout.RingMode(int(sync.M[layout.Mode.RING_MODE])).name.lower() == name
+    for phase in Phase:
+        sync.phase = phase
+        assert sync.M[layout.Mode.PHASE] == phase
+        assert in_dog_contact(int(phase)) == (phase in (
+            Phase.SECOND_BUMP_START, Phase.GEAR_TURNING, Phase.LAST_FREE_FLY))
+
+
+def test_signum_is_zero_at_zero_and_direction_is_never_zero():
+    assert [signum(x) for x in (-2.0, 0.0, 3.0)] == [-1.0, 0.0, 1.0]
+    assert [direction(x) for x in (-2.0, 0.0, 3.0)] == [-1.0, 1.0, 1.0]
+
+
+def test_energy_in_every_phase_with_and_without_the_state_argument():
+    # Without an argument energy_j uses the current state: also in the contact phases
+    # 6 to 8, where it once failed to compile (a list passed to the kernel).
+    sync = Synchronizer(CAR.params, CAR.initial, 0.05)
+    seen = set()
+    for _ in range(400):
+        sync.advance(1e-3, 70.0)
+        seen.add(sync.phase)
+        assert sync.energy_j() == pytest.approx(sync.energy_j(sync.y.copy()), rel=1e-12)
+        if sync.phase == Phase.ENGAGED:
+            break
+    assert {Phase.GEAR_TURNING, Phase.LAST_FREE_FLY, Phase.ENGAGED} <= seen
+
+
+def test_energy_uses_the_mass_moving_with_the_sleeve():
+    sync = Synchronizer(CAR.params, CAR.initial, 0.05)
+    sync.y[:] = 0.0
+    sync.y[V_SL] = 1.0
+    d = sync.d
+    sync.phase = Phase.FIRST_FREE_FLY
+    assert sync.energy_j() == pytest.approx(0.5 * (d.sleeve_mass_kg + d.carried_mass_kg))
+    sync.returning = True
+    assert sync.energy_j() == pytest.approx(0.5 * d.sleeve_mass_kg)

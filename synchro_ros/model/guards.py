@@ -1,24 +1,17 @@
 """
-Guards of the transitions, compiled: ``guard(gid, y, P, M, W)`` of guard number ``gid``.
+Guards of the transitions, compiled: ``guard(gid, y, P, M, F, A)`` of guard ``gid``.
 
 A guard fires when it becomes positive; ``INACTIVE`` keeps it off in the modes where
 its event cannot happen.  It reads the state ``y``, the modes ``M`` and what the last
-right-hand side evaluation at ``y`` left in ``W``.  Which guards each phase watches,
-and what happens when one fires, is the table ``transitions.EVENTS``.
+right-hand side evaluation at ``y`` left in ``F`` and ``A``.  Which guards each phase
+watches, and what happens when one fires, is the table ``transitions.EVENTS``.
 """
 
 from synchro_ros.model.contact import penetration
-from synchro_ros.model.dynamics import HUB, mesh_arc
+from synchro_ros.model.dynamics import mesh_arc
 from synchro_ros.model.jit import kernel
-from synchro_ros.model.layout import (F_CONE_TORQUE_NM, M_INDEX_SIGN, M_RELEASED,  # noqa: I
-                                      M_RETURNING, M_RING_MODE, M_RING_SLIP_SIGN,
-                                      M_SLIP_SIGN, M_STUCK, P_BACKLASH_ARC, P_COS_DOG,
-                                      P_DOG_PASS, P_GAP, P_HALF_PITCH_ARC, P_HOLD,
-                                      P_INDEX_PLAY, P_LAND_HALF, P_RAMP_TRAVEL, P_SIN_DOG,
-                                      P_TAN_DOG, P_TRAVEL, P_X_GEAR_CHAMFER,
-                                      P_X_RING_CHAMFER, W_CHAMFER, W_CONE_REQUIRED,
-                                      W_CONE_STATIC, W_DRIVE, W_FS, W_INDEX_T)
-from synchro_ros.model.state import PHI_SR, V_SL, W_G, W_O, W_SR, X_SD, X_SL
+from synchro_ros.model.layout import Aux, Mode, Par, RingMode
+from synchro_ros.model.state import Force, PHI_SR, V_SL, W_G, W_O, W_SR, X_SD, X_SL
 
 INACTIVE = -1.0
 
@@ -32,53 +25,54 @@ GUARD_NAMES = ('shift_start', 'pull_back', 'ring_contact', 'neutral_reached',
 
 
 @kernel(inline=True)
-def guard(gid, y, P, M, W):  # noqa: C901 - one branch per guard, as a table
+def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
     """Return the value of guard ``gid`` at ``y`` (fires when positive)."""
-    returning = M[M_RETURNING] != 0.0
-    stuck = M[M_STUCK] != 0.0
-    hub = M[M_RING_MODE] == HUB
+    returning = M[Mode.RETURNING] != 0.0
+    stuck = M[Mode.STUCK] != 0.0
+    ring_mode = int(M[Mode.RING_MODE])
+    hub = ring_mode == RingMode.HUB
     if gid == SHIFT_START:
-        return W[W_FS] - P[P_HOLD]
+        return A[Aux.FS] - P[Par.HOLD]
     if gid == PULL_BACK:
-        return INACTIVE if returning else -W[W_DRIVE] - P[P_HOLD]
+        return INACTIVE if returning else -A[Aux.DRIVE] - P[Par.HOLD]
     if gid == RING_CONTACT:
-        return INACTIVE if returning else y[X_SL] - P[P_GAP]
+        return INACTIVE if returning else y[X_SL] - P[Par.GAP]
     if gid == NEUTRAL_REACHED:
         return -y[X_SL] if returning else INACTIVE
     if gid == DETENT_RELEASE:
-        return INACTIVE if M[M_RELEASED] != 0.0 else y[X_SL] - y[X_SD] - P[P_RAMP_TRAVEL]
+        return INACTIVE if M[Mode.RELEASED] != 0.0 else y[X_SL] - y[X_SD] - P[Par.RAMP_TRAVEL]
     if gid == RING_INDEX:
-        return INACTIVE if hub else abs(y[PHI_SR]) - P[P_INDEX_PLAY]
+        return INACTIVE if hub else abs(y[PHI_SR]) - P[Par.INDEX_PLAY]
     if gid == RING_GRIP:
-        if M[M_RING_MODE] != 1.0:
+        if ring_mode != RingMode.FREE:
             return INACTIVE
-        return -M[M_RING_SLIP_SIGN] * (y[W_G] - y[W_SR])
+        return -M[Mode.RING_SLIP_SIGN] * (y[W_G] - y[W_SR])
     if gid == SLIP_ZERO:
-        return -M[M_SLIP_SIGN] * (y[W_G] - y[W_O]) if hub and not stuck else INACTIVE
+        return -M[Mode.SLIP_SIGN] * (y[W_G] - y[W_O]) if hub and not stuck else INACTIVE
     if gid == UNSTICK:
         if not hub or not stuck:
             return INACTIVE
-        return abs(W[W_CONE_REQUIRED]) - W[W_CONE_STATIC] - 1e-9
+        return abs(A[Aux.CONE_REQUIRED]) - A[Aux.CONE_STATIC] - 1e-9
     if gid == RING_CHAMFER:
-        if y[V_SL] <= 0.0 and W[W_FS] <= 0.0:
+        if y[V_SL] <= 0.0 and A[Aux.FS] <= 0.0:
             return INACTIVE   # resting on (or leaving) the chamfers: no new impact
-        return y[X_SL] - P[P_X_RING_CHAMFER]
+        return y[X_SL] - P[Par.X_RING_CHAMFER]
     if gid == LOCKED:
         return 1.0 if stuck else INACTIVE
     if gid == UNBLOCKED:
-        return INACTIVE if stuck else W[W_INDEX_T] - abs(W[F_CONE_TORQUE_NM]) - 1e-9
+        return INACTIVE if stuck else A[Aux.INDEX_T] - abs(F[Force.CONE_TORQUE_NM]) - 1e-9
     if gid == SLEEVE_RELEASED:
-        return -W[W_FS]
+        return -A[Aux.FS]
     if gid == RING_ALIGNED:
-        return -M[M_INDEX_SIGN] * y[PHI_SR]
+        return -M[Mode.INDEX_SIGN] * y[PHI_SR]
     if gid == CHAMFER_SEPARATION:
-        return -W[W_CHAMFER]
+        return -A[Aux.CHAMFER]
     if gid == DOG_PLANE:
-        return y[X_SL] - P[P_X_GEAR_CHAMFER]
+        return y[X_SL] - P[Par.X_GEAR_CHAMFER]
     if gid == CONTACT:
-        return penetration(P[P_HALF_PITCH_ARC], P[P_LAND_HALF], P[P_BACKLASH_ARC],
-                           P[P_DOG_PASS], P[P_SIN_DOG], P[P_COS_DOG], P[P_TAN_DOG],
-                           y[X_SL] - P[P_X_GEAR_CHAMFER], mesh_arc(y, P, M))[0]
+        return penetration(P[Par.HALF_PITCH_ARC], P[Par.LAND_HALF], P[Par.BACKLASH_ARC],
+                           P[Par.DOG_PASS], P[Par.SIN_DOG], P[Par.COS_DOG], P[Par.TAN_DOG],
+                           y[X_SL] - P[Par.X_GEAR_CHAMFER], mesh_arc(y, P, M))[0]
     if gid == CHAMFERS_PASSED:
-        return y[X_SL] - P[P_X_GEAR_CHAMFER] - P[P_DOG_PASS]
-    return y[X_SL] - P[P_TRAVEL]   # END_STOP
+        return y[X_SL] - P[Par.X_GEAR_CHAMFER] - P[Par.DOG_PASS]
+    return y[X_SL] - P[Par.TRAVEL]   # END_STOP

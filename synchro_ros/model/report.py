@@ -3,8 +3,7 @@
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Tuple
 
-from synchro_ros.model.layout import (M_BUMP, M_PEAK_KNOB, M_PEAK_POWER, M_PEAK_SLEEVE,
-                                      M_TEMP_MAX, M_TRACKING)
+from synchro_ros.model.layout import Peak
 from synchro_ros.model.phases import Phase, SHIFTING
 from synchro_ros.model.state import (E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IMPACT, E_IN, IMP_KNOB,
                                      IMP_SL, T_RING, W_G, W_O)
@@ -38,9 +37,9 @@ class ShiftTracker:
         self.energy0 = sync.energy_j()
         self.phase_start: Dict[str, float] = {Phase.FIRST_FREE_FLY.public_name: sync.t}
         # The stepper updates the peaks after every substep while tracking.
-        sync.M[[M_PEAK_SLEEVE, M_PEAK_KNOB, M_BUMP, M_PEAK_POWER]] = 0.0
-        sync.M[M_TEMP_MAX] = sync.y[T_RING]
-        sync.M[M_TRACKING] = 1.0
+        sync.PK[[Peak.SLEEVE_N, Peak.KNOB_N, Peak.BUMP_N, Peak.POWER_W]] = 0.0
+        sync.PK[Peak.TEMP_MAX_K] = sync.y[T_RING]
+        sync.PK[Peak.TRACKING] = 1.0
         self.sync_marks = None    # (cone work, sleeve impulse) at the start of synchronization
         self.sync_totals = None   # their increments over the synchronization
         self.notes = []
@@ -69,8 +68,8 @@ class ShiftTracker:
     def finish(self, sync: Any, outcome: str) -> Dict[str, Any]:
         """Close the shift and return its report (keys of interfaces.md)."""
         self.active = False
-        sync.M[M_TRACKING] = 0.0
-        y, y0, d, m = sync.y.tolist(), self.y0, sync.d, sync.M.tolist()
+        sync.PK[Peak.TRACKING] = 0.0
+        y, y0, d, m = sync.y.tolist(), self.y0, sync.d, sync.PK.tolist()
         starts = self.phase_start
         work_in = y[E_IN] - y0[E_IN]
         losses = sum(y[i] - y0[i] for i in _LOSSES)
@@ -78,10 +77,10 @@ class ShiftTracker:
         scale = abs(work_in) + losses
         return assemble(ShiftFigures(
             outcome, dict(starts), sync.mesh_situation or 'none', sync.mesh_angle_used_rad,
-            sync.delta_omega_sync_start, m[M_PEAK_SLEEVE], m[M_PEAK_KNOB], m[M_BUMP],
+            sync.delta_omega_sync_start, m[Peak.SLEEVE_N], m[Peak.KNOB_N], m[Peak.BUMP_N],
             self.sync_totals, y[IMP_SL] - y0[IMP_SL], y[IMP_KNOB] - y0[IMP_KNOB],
-            y[E_CONE] - y0[E_CONE], d.cone_area_mm2, m[M_PEAK_POWER],
-            m[M_TEMP_MAX] - y0[T_RING], d.blocking_margin,
+            y[E_CONE] - y0[E_CONE], d.cone_area_mm2, m[Peak.POWER_W],
+            m[Peak.TEMP_MAX_K] - y0[T_RING], d.blocking_margin,
             abs(residual) / scale if scale > 0 else 0.0, y[W_G] - y[W_O]))
 
 

@@ -135,7 +135,7 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
     n_max = int(math.ceil(duration_s / sample_s))
     times, phases = np.empty(n_max + 1), np.empty(n_max + 1, dtype=np.int64)
     data, fdata = np.empty((n_max + 1, N_STATE)), np.empty((n_max + 1, N_FORCES))
-    times[0], phases[0], data[0], fdata[0] = sync.t, sync.phase, sync.y, sync.W[:N_FORCES]
+    times[0], phases[0], data[0], fdata[0] = sync.t, sync.phase, sync.y, sync.F
     out = (times, phases, data, fdata)
     run = _run_series if hasattr(profile, 'series') else _run_profile
     n, report, events, commands = run(sync, profile, sample_s, n_max, settle_s, out)
@@ -158,7 +158,7 @@ def _run_profile(sync: Synchronizer, profile: Profile, sample_s: float, n_max: i
         commands.append((sync.t, sample_s, cmd.knob_force_n, cmd.sleeve_velocity_m_s))
         sync.advance(sample_s, cmd.knob_force_n, cmd.sleeve_velocity_m_s)
         n += 1
-        record(n, sync.t, sync.y, sync.M, sync.W, *out)
+        record(n, sync.t, sync.y, sync.M, sync.F, *out)
         events.extend(sync.events)
         if sync.report is not None and report is None:
             report, end_at = sync.report, sync.t + settle_s

@@ -1,6 +1,7 @@
 """State vector layout, commands and step results of the synchronizer model."""
 
 from dataclasses import dataclass, field
+from enum import IntEnum
 from typing import Dict, List, Optional, Tuple
 
 from synchro_ros.model.phases import Phase
@@ -28,13 +29,34 @@ STATE_NAMES = ('clutch_gear_angle_rad', 'clutch_gear_speed_rad_s', 'ring_axial_m
                'cone_friction_work_j', 'drag_loss_j', 'contact_friction_loss_j',
                'damping_loss_j', 'impact_loss_j', 'sleeve_impulse_ns', 'knob_impulse_ns')
 
-FORCE_NAMES = (
-    'knob_force_n', 'sleeve_force_n', 'cone_axial_n', 'cone_normal_n', 'cone_torque_nm',
-    'cone_friction_tangential_n', 'cone_friction_axial_n', 'gear_tooth_normal_n',
-    'gear_tooth_friction_n', 'gear_tooth_axial_n', 'ring_chamfer_normal_n',
-    'ring_chamfer_friction_n', 'strut_ring_normal_n', 'strut_lug_friction_n',
-    'hub_lug_normal_n', 'hub_boost_force_n', 'detent_axial_n', 'detent_friction_n',
-    'detent_spring_n', 'driveline_torque_nm', 'friction_power_w')
+
+class Force(IntEnum):
+    """The forces of physics.md section 3: slots of the kernel's force array ``F``."""
+
+    KNOB_FORCE_N = 0
+    SLEEVE_FORCE_N = 1
+    CONE_AXIAL_N = 2
+    CONE_NORMAL_N = 3
+    CONE_TORQUE_NM = 4
+    CONE_FRICTION_TANGENTIAL_N = 5
+    CONE_FRICTION_AXIAL_N = 6
+    GEAR_TOOTH_NORMAL_N = 7
+    GEAR_TOOTH_FRICTION_N = 8
+    GEAR_TOOTH_AXIAL_N = 9
+    RING_CHAMFER_NORMAL_N = 10
+    RING_CHAMFER_FRICTION_N = 11
+    STRUT_RING_NORMAL_N = 12
+    STRUT_LUG_FRICTION_N = 13
+    HUB_LUG_NORMAL_N = 14
+    HUB_BOOST_FORCE_N = 15
+    DETENT_AXIAL_N = 16
+    DETENT_FRICTION_N = 17
+    DETENT_SPRING_N = 18
+    DRIVELINE_TORQUE_NM = 19
+    FRICTION_POWER_W = 20
+
+
+FORCE_NAMES = tuple(force.name.lower() for force in Force)   # the published names
 
 
 @dataclass(frozen=True)

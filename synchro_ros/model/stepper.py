@@ -14,16 +14,12 @@ at the start, since they are known to be <= 0 there under the same command.
 
 import math
 
-from synchro_ros.model.dynamics import (LAST_FREE_FLY, rhs, SECOND_BUMP_START,
-                                        SYNCHRONIZATION)
+from synchro_ros.model.dynamics import in_dog_contact, rhs
 from synchro_ros.model.guards import guard
 from synchro_ros.model.jit import kernel
-from synchro_ros.model.layout import (F_FRICTION_POWER_W, F_GEAR_TOOTH_AXIAL_N,  # noqa: I
-                                      F_KNOB_FORCE_N, F_SLEEVE_FORCE_N, M_BLOCK_POS, M_BUMP,
-                                      M_KNOB, M_PEAK_KNOB, M_PEAK_POWER, M_PEAK_SLEEVE,
-                                      M_PHASE, M_RING_DEFL, M_TEMP_MAX, M_TRACKING, M_VCMD,
-                                      N_FORCES, P_K_RING, P_TOL, W_FS)
-from synchro_ros.model.state import E_IN, N_STATE, T_RING, X_SL
+from synchro_ros.model.layout import Aux, Cmd, Mode, Par, Peak
+from synchro_ros.model.phases import Phase
+from synchro_ros.model.state import E_IN, Force, N_STATE, T_RING, X_SL
 
 REACHED, INSTANT, CROSSED, NONFINITE, BAD_COMMAND = 0, 1, 2, 3, 4   # why a kernel stopped
 # Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
@@ -32,18 +28,18 @@ N_SCRATCH = 12
 
 
 @kernel
-def rk4(y, h, k1, P, MU, M, W, S, out):
+def rk4(y, h, k1, P, MU, M, C, F, A, S, out):
     """Write one RK4 step of length ``h`` from ``y`` (first stage ``k1``) into ``out``."""
     tmp, k2, k3, k4 = S[_TMP], S[_K2], S[_K3], S[_K4]
     for i in range(N_STATE):
         tmp[i] = y[i] + 0.5 * h * k1[i]
-    rhs(tmp, k2, P, MU, M, W)
+    rhs(tmp, k2, P, MU, M, C, F, A)
     for i in range(N_STATE):
         tmp[i] = y[i] + 0.5 * h * k2[i]
-    rhs(tmp, k3, P, MU, M, W)
+    rhs(tmp, k3, P, MU, M, C, F, A)
     for i in range(N_STATE):
         tmp[i] = y[i] + h * k3[i]
-    rhs(tmp, k4, P, MU, M, W)
+    rhs(tmp, k4, P, MU, M, C, F, A)
     h6 = h / 6.0
     for i in range(N_STATE):
         out[i] = y[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
@@ -56,23 +52,23 @@ def _copy(dst, src):
 
 
 @kernel
-def _guard_at(gid, y, P, MU, M, W, S):
-    rhs(y, S[_DY], P, MU, M, W)
-    return guard(gid, y, P, M, W)
+def _guard_at(gid, y, P, MU, M, C, F, A, S):
+    rhs(y, S[_DY], P, MU, M, C, F, A)
+    return guard(gid, y, P, M, F, A)
 
 
 @kernel
-def _locate(y0, k1, gid, g_lo, hi, y_hi, g_hi, P, MU, M, W, S):
+def _locate(y0, k1, gid, g_lo, hi, y_hi, g_hi, P, MU, M, C, F, A, S):
     """Shrink (0, hi] around the crossing of guard ``gid``; leave its end in ``y_hi``."""
-    tol = P[P_TOL]
+    tol = P[Par.TOL]
     lo, side = 0.0, 0
     y_mid = S[_YMID]
     while hi - lo > tol:
         mid = hi - g_hi * (hi - lo) / (g_hi - g_lo) if g_hi > g_lo else 0.5 * (lo + hi)
         # Stay inside and close the bracket from both sides.
         mid = min(max(mid, lo + 0.25 * tol), hi - 0.25 * tol)
-        rk4(y0, mid, k1, P, MU, M, W, S, y_mid)
-        g = _guard_at(gid, y_mid, P, MU, M, W, S)
+        rk4(y0, mid, k1, P, MU, M, C, F, A, S, y_mid)
+        g = _guard_at(gid, y_mid, P, MU, M, C, F, A, S)
         if g > 0.0:
             hi, g_hi = mid, g
             _copy(y_hi, y_mid)
@@ -86,21 +82,21 @@ def _locate(y0, k1, gid, g_lo, hi, y_hi, g_hi, P, MU, M, W, S):
 
 
 @kernel
-def _first_crossing(y0, h, guards, P, MU, M, W, S):
+def _first_crossing(y0, h, guards, P, MU, M, C, F, A, S):
     """Return (index in ``guards``, time) of the earliest crossing in (0, h]; (-1, h) if none."""
     y1, k1 = S[_Y1], S[_K1]
     n = len(guards)
     g1, g0 = S[_G1], S[_G0]
-    rhs(y1, S[_DY], P, MU, M, W)
+    rhs(y1, S[_DY], P, MU, M, C, F, A)
     crossed = False
     for i in range(n):
-        g1[i] = guard(guards[i], y1, P, M, W)
+        g1[i] = guard(guards[i], y1, P, M, F, A)
         crossed = crossed or g1[i] > 0.0
     if not crossed:
         return -1, h
-    rhs(y0, S[_DY], P, MU, M, W)
+    rhs(y0, S[_DY], P, MU, M, C, F, A)
     for i in range(n):
-        g0[i] = guard(guards[i], y0, P, M, W)
+        g0[i] = guard(guards[i], y0, P, M, F, A)
     best, best_h = -1, h
     y_best, y_hi = S[_YBEST], S[_YHI]
     for i in range(n):
@@ -111,10 +107,11 @@ def _first_crossing(y0, h, guards, P, MU, M, W, S):
         if best >= 0:
             hi = best_h
             _copy(y_hi, y_best)
-            g_hi = _guard_at(guards[i], y_hi, P, MU, M, W, S)
+            g_hi = _guard_at(guards[i], y_hi, P, MU, M, C, F, A, S)
             if g_hi <= 0.0:
                 continue
-        best_h = _locate(y0, k1, guards[i], min(g0[i], 0.0), hi, y_hi, g_hi, P, MU, M, W, S)
+        best_h = _locate(y0, k1, guards[i], min(g0[i], 0.0), hi, y_hi, g_hi, P, MU, M, C, F, A,
+                         S)
         best = i
         _copy(y_best, y_hi)
     _copy(y1, y_best)
@@ -122,31 +119,31 @@ def _first_crossing(y0, h, guards, P, MU, M, W, S):
 
 
 @kernel
-def _after_substep(y, P, M, W):
+def _after_substep(y, P, M, F, A, PK):
     """Update the shift's peaks, apply the quasi-static ring deflection; True if y moved."""
-    phase = int(M[M_PHASE])
-    if M[M_TRACKING] != 0.0:
-        if phase == SYNCHRONIZATION:
-            M[M_PEAK_SLEEVE] = max(M[M_PEAK_SLEEVE], W[F_SLEEVE_FORCE_N])
-            M[M_PEAK_KNOB] = max(M[M_PEAK_KNOB], W[F_KNOB_FORCE_N])
-        elif SECOND_BUMP_START <= phase <= LAST_FREE_FLY:
-            M[M_BUMP] = max(M[M_BUMP], W[F_GEAR_TOOTH_AXIAL_N])
-        M[M_PEAK_POWER] = max(M[M_PEAK_POWER], W[F_FRICTION_POWER_W])
-        M[M_TEMP_MAX] = max(M[M_TEMP_MAX], y[T_RING])
-    k = P[P_K_RING]
-    if phase == SYNCHRONIZATION and k > 0.0:
+    phase = int(M[Mode.PHASE])
+    if PK[Peak.TRACKING] != 0.0:
+        if phase == Phase.SYNCHRONIZATION:
+            PK[Peak.SLEEVE_N] = max(PK[Peak.SLEEVE_N], F[Force.SLEEVE_FORCE_N])
+            PK[Peak.KNOB_N] = max(PK[Peak.KNOB_N], F[Force.KNOB_FORCE_N])
+        elif in_dog_contact(phase):
+            PK[Peak.BUMP_N] = max(PK[Peak.BUMP_N], F[Force.GEAR_TOOTH_AXIAL_N])
+        PK[Peak.POWER_W] = max(PK[Peak.POWER_W], F[Force.FRICTION_POWER_W])
+        PK[Peak.TEMP_MAX_K] = max(PK[Peak.TEMP_MAX_K], y[T_RING])
+    k = P[Par.K_RING]
+    if phase == Phase.SYNCHRONIZATION and k > 0.0:
         # Quasi-static ring deflection moves the blocked sleeve; book its work.
-        new = max(W[W_FS], 0.0) / k
-        old = M[M_RING_DEFL]
+        new = max(A[Aux.FS], 0.0) / k
+        old = M[Mode.RING_DEFL]
         y[E_IN] += 0.5 * k * (new + old) * (new - old)
-        M[M_RING_DEFL] = new
-        y[X_SL] = M[M_BLOCK_POS] + new
+        M[Mode.RING_DEFL] = new
+        y[X_SL] = M[Mode.BLOCK_POS] + new
         return True
     return False
 
 
 @kernel
-def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W, S):
+def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
     """
     Step ``y`` (in place) from ``t`` towards ``t_end``; stop at the first event.
 
@@ -159,29 +156,29 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W, S):
     settled = False
     substeps = 0
     while t_end - t > 1e-12:
-        phase = int(M[M_PHASE])
+        phase = int(M[Mode.PHASE])
         row = table[phase]
         n = 0
         while n < len(row) and row[n] >= 0:
             n += 1
         guards = row[:n]
         if not settled:
-            rhs(y, k1, P, MU, M, W)
+            rhs(y, k1, P, MU, M, C, F, A)
             for i in range(len(guards)):
-                if guard(guards[i], y, P, M, W) > 0.0:
+                if guard(guards[i], y, P, M, F, A) > 0.0:
                     return INSTANT, i, t, substeps
         else:
             _copy(k1, S[_DY])
-        contact = SECOND_BUMP_START <= phase <= LAST_FREE_FLY
+        contact = in_dog_contact(phase)
         h = min(t_end - t, h_contact if contact else h_smooth)
-        rk4(y, h, k1, P, MU, M, W, S, S[_Y1])
-        hit, h = _first_crossing(y, h, guards, P, MU, M, W, S)
+        rk4(y, h, k1, P, MU, M, C, F, A, S, S[_Y1])
+        hit, h = _first_crossing(y, h, guards, P, MU, M, C, F, A, S)
         if hit >= 0:
-            rhs(S[_Y1], S[_DY], P, MU, M, W)
+            rhs(S[_Y1], S[_DY], P, MU, M, C, F, A)
         _copy(y, S[_Y1])
         t += h
         substeps += 1
-        moved = _after_substep(y, P, M, W)
+        moved = _after_substep(y, P, M, F, A, PK)
         if hit >= 0:
             return CROSSED, hit, t, substeps
         for i in range(N_STATE):
@@ -189,13 +186,13 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W, S):
                 return NONFINITE, -1, t, substeps
         settled = not moved
     if not settled:
-        rhs(y, S[_DY], P, MU, M, W)   # leave W evaluated at the end state
+        rhs(y, S[_DY], P, MU, M, C, F, A)   # leave F and A evaluated at the end state
     return REACHED, -1, t, substeps
 
 
 @kernel
 def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_contact, table, P,
-                    MU, M, W, S, T_out, PH_out, Y_out, F_out):
+                    MU, M, C, F, A, PK, S, T_out, PH_out, Y_out, F_out):
     """
     Step samples ``k`` .. ``n - 1``: each ``dt`` long under ``knob[k]``/``velocity[k]``.
 
@@ -217,25 +214,25 @@ def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_cont
         elif not (math.isfinite(knob[k]) and math.isfinite(velocity[k])):
             return BAD_COMMAND, -1, t, k, t, substeps
         else:
-            M[M_KNOB], M[M_VCMD] = knob[k], velocity[k]
+            C[Cmd.KNOB_N], C[Cmd.VELOCITY_M_S] = knob[k], velocity[k]
             t_end = t + dt
-        code, index, t, taken = advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, W,
-                                        S)
+        code, index, t, taken = advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C,
+                                        F, A, PK, S)
         substeps += taken
         if code != REACHED:
             return code, index, t, k, t_end, substeps
         t = t_end
-        record(k + 1, t, y, M, W, T_out, PH_out, Y_out, F_out)
+        record(k + 1, t, y, M, F, T_out, PH_out, Y_out, F_out)
         k += 1
     return REACHED, -1, t, k, t, substeps
 
 
 @kernel(inline=True)
-def record(row, t, y, M, W, T_out, PH_out, Y_out, F_out):
+def record(row, t, y, M, F, T_out, PH_out, Y_out, F_out):
     """Write time, phase, state and forces into row ``row`` of the output arrays."""
     T_out[row] = t
-    PH_out[row] = int(M[M_PHASE])
+    PH_out[row] = int(M[Mode.PHASE])
     for i in range(N_STATE):
         Y_out[row, i] = y[i]
-    for i in range(N_FORCES):
-        F_out[row, i] = W[i]
+    for i in range(len(F)):
+        F_out[row, i] = F[i]

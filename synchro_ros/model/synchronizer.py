@@ -21,7 +21,9 @@ import numpy as np
 from synchro_ros.errors import ConfigError, ModelFault
 from synchro_ros.model import contact, layout as L, stepper
 from synchro_ros.model.derived import Derived
-from synchro_ros.model.dynamics import mesh_arc, rhs
+from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, mesh_arc, \
+    moving_sleeve_mass, rhs
+from synchro_ros.model.layout import Aux, Cmd, Mode, Par
 from synchro_ros.model.params import SynchroParams
 from synchro_ros.model.phases import Phase
 from synchro_ros.model.report import ShiftTracker
@@ -31,11 +33,15 @@ from synchro_ros.model.state import (Command, FORCE_NAMES, InitialState, N_STATE
 from synchro_ros.model.transitions import classify_mesh, EVENTS, GUARD_TABLE, Transitions
 
 MAX_CASCADE = 16
-_CONTACT_PHASES = (Phase.SECOND_BUMP_START, Phase.GEAR_TURNING, Phase.LAST_FREE_FLY)
+# Slots the Python side writes on every step, as plain ints (indexing a numpy array
+# with an IntEnum member costs twice as much).
+_KNOB, _VELOCITY, _PHASE = int(Cmd.KNOB_N), int(Cmd.VELOCITY_M_S), int(Mode.PHASE)
 
 
 def _mode(slot: int, kind: type = bool) -> property:
     """Expose slot ``slot`` of the mode array ``M`` as an attribute of type ``kind``."""
+    slot = int(slot)
+
     def get(self):
         return kind(self.M[slot])
 
@@ -44,12 +50,13 @@ def _mode(slot: int, kind: type = bool) -> property:
     return property(get, put)
 
 
-def _work(slot: int) -> property:
-    """Expose slot ``slot`` of the work array ``W`` (read only)."""
-    return property(lambda self: float(self.W[slot]))
+def _aux(slot: int) -> property:
+    """Expose slot ``slot`` of the evaluation array ``A`` (read only)."""
+    slot = int(slot)
+    return property(lambda self: float(self.A[slot]))
 
 
-class Synchronizer(Transitions):
+class Synchronizer:
     """
     Six-body synchronizer model with all phases, stepped by the caller.
 
@@ -60,6 +67,9 @@ class Synchronizer(Transitions):
     :param seed: seed of the mesh-angle generator
     :param actuation_mode: ``force`` (knob force through the linkage) or ``velocity``
     :raises ConfigError: for an unknown actuation mode or a mesh angle out of range
+
+    The event handlers are a collaborator, ``transitions``, that acts on this model
+    through the interface ``transitions.Host``.
     """
 
     def __init__(self, params: SynchroParams = None, initial: InitialState = None,
@@ -72,9 +82,10 @@ class Synchronizer(Transitions):
                               "['force', 'velocity']")
         self.velocity_mode = actuation_mode == 'velocity'
         self.h_smooth, self.h_contact = self.d.steps_s(self.velocity_mode)
-        self.j_hub_ring = self.p.output.inertia_kgm2 + self.p.ring.inertia_kgm2
-        self.P, self.MU = L.pack_params(self.p, self.d), L.mu_table(self.d)
+        self.P = L.pack_params(self.p, self.d, self.velocity_mode)
+        self.MU = L.mu_table(self.d)
         self.S = np.empty((stepper.N_SCRATCH, N_STATE))
+        self.transitions = Transitions(self, self.p, self.d, self.j_hub_ring)
         self.reset(initial if initial is not None else InitialState(), mesh_angle_rad, seed)
 
     # ---------------------------------------------------------------- public API
@@ -95,9 +106,8 @@ class Synchronizer(Transitions):
             self.mesh_angle_rad = None
         self.rng = random.Random(self.seed)
         ini = self.initial
-        self.M = np.zeros(L.N_MODES)
-        self.W = np.zeros(L.N_WORK)
-        self.M[L.M_VELOCITY_MODE] = self.velocity_mode
+        self.M, self.C = np.zeros(L.N_MODES), np.zeros(L.N_CMD)
+        self.F, self.A, self.PK = np.zeros(L.N_FORCES), np.zeros(L.N_AUX), np.zeros(L.N_PEAKS)
         self._dy = np.zeros(N_STATE)
         y = np.zeros(N_STATE)
         y[W_G], y[W_O], y[W_D] = ini.input_speed_rad_s, ini.output_speed_rad_s, \
@@ -126,22 +136,35 @@ class Synchronizer(Transitions):
         self.events: List[PhaseEvent] = []
         self.report: Optional[dict] = None
         self.substeps = 0
-        self._eval(self.y)
+        self.evaluate()
 
-    # Modes of the hybrid automaton and values of the last evaluation, kept in the
-    # kernel's arrays (see ``layout``).
-    returning = _mode(L.M_RETURNING)
-    cone_stuck = _mode(L.M_STUCK)
-    detent_released = _mode(L.M_RELEASED)
-    ring_slip_sign = _mode(L.M_RING_SLIP_SIGN, float)
-    slip_sign = _mode(L.M_SLIP_SIGN, float)
-    index_sign = _mode(L.M_INDEX_SIGN, float)
-    mesh_offset_rad = _mode(L.M_MESH_OFFSET, float)
-    knob_force_n = _mode(L.M_KNOB, float)
-    block_position_m = _mode(L.M_BLOCK_POS, float)
-    ring_deflection_m = _mode(L.M_RING_DEFL, float)
-    t_cone_required = _work(L.W_CONE_REQUIRED)
-    cone_static_capacity = _work(L.W_CONE_STATIC)
+    # Modes of the hybrid automaton, the command and values of the last evaluation,
+    # kept in the kernel's arrays (see ``layout``).
+    returning = _mode(Mode.RETURNING)
+    cone_stuck = _mode(Mode.STUCK)
+    detent_released = _mode(Mode.RELEASED)
+    ring_slip_sign = _mode(Mode.RING_SLIP_SIGN, float)
+    slip_sign = _mode(Mode.SLIP_SIGN, float)
+    index_sign = _mode(Mode.INDEX_SIGN, float)
+    mesh_offset_rad = _mode(Mode.MESH_OFFSET, float)
+    block_position_m = _mode(Mode.BLOCK_POS, float)
+    ring_deflection_m = _mode(Mode.RING_DEFL, float)
+    t_cone_required = _aux(Aux.CONE_REQUIRED)
+    cone_static_capacity = _aux(Aux.CONE_STATIC)
+
+    @property
+    def knob_force_n(self) -> float:
+        """Return the knob force of the current command [N]."""
+        return float(self.C[_KNOB])
+
+    @knob_force_n.setter
+    def knob_force_n(self, value: float) -> None:
+        self.C[_KNOB] = float(value)
+
+    @property
+    def j_hub_ring(self) -> float:
+        """Return the inertia of the hub with the ring locked to it [kg*m^2]."""
+        return float(self.P[Par.JHUB])
 
     @property
     def phase(self) -> Phase:
@@ -151,21 +174,21 @@ class Synchronizer(Transitions):
     @phase.setter
     def phase(self, phase: Phase) -> None:
         self._phase = Phase(phase)
-        self.M[L.M_PHASE] = self._phase
+        self.M[_PHASE] = self._phase
 
     @property
     def ring_mode(self) -> str:
         """Return how the ring moves: ``hub`` (locked to it), ``free`` or ``gear``."""
-        return L.RING_MODES[int(self.M[L.M_RING_MODE])]
+        return L.RING_MODES[int(self.M[Mode.RING_MODE])]
 
     @ring_mode.setter
     def ring_mode(self, mode: str) -> None:
-        self.M[L.M_RING_MODE] = L.RING_MODES.index(mode)
+        self.M[Mode.RING_MODE] = L.RING_MODES.index(mode)
 
     @property
     def f(self) -> Dict[str, float]:
         """Return the forces of physics.md section 3 at the last evaluated state."""
-        return dict(zip(FORCE_NAMES, self.W.tolist()))
+        return dict(zip(FORCE_NAMES, self.F.tolist()))
 
     def step(self, dt_s: float, command: Command = Command()) -> StepResult:
         """
@@ -186,8 +209,8 @@ class Synchronizer(Transitions):
         """
         Do what ``step`` does without building its result (for loops over many steps).
 
-        Afterwards ``y`` holds the state, ``W[:N_FORCES]`` the forces (in
-        ``FORCE_NAMES`` order), ``events`` the transitions of this step and ``report``
+        Afterwards ``y`` holds the state, ``F`` the forces (in ``FORCE_NAMES``
+        order), ``events`` the transitions of this step and ``report``
         the shift report if a shift ended in it (else None).
 
         :raises ModelFault: when stepping a model that failed before
@@ -201,7 +224,7 @@ class Synchronizer(Transitions):
             name, value = ('knob_force_n', knob_force_n) if not math.isfinite(knob_force_n) \
                 else ('sleeve_velocity_m_s', sleeve_velocity_m_s)
             raise ConfigError(f'command {name} = {value!r} is not finite')
-        self.M[L.M_KNOB], self.M[L.M_VCMD] = knob_force_n, sleeve_velocity_m_s
+        self.C[_KNOB], self.C[_VELOCITY] = knob_force_n, sleeve_velocity_m_s
         self.events, self.report = [], None
         self._finish(self.t + dt_s)
 
@@ -229,8 +252,8 @@ class Synchronizer(Transitions):
         while True:
             code, index, t, k, t_end, taken = stepper.advance_samples(
                 self.y, self.t, resume, dt_s, k, n, knob_force_n, sleeve_velocity_m_s,
-                self.h_smooth, self.h_contact, GUARD_TABLE, self.P, self.MU, self.M, self.W,
-                self.S, *out)
+                self.h_smooth, self.h_contact, GUARD_TABLE, self.P, self.MU, self.M, self.C,
+                self.F, self.A, self.PK, self.S, *out)
             self.t = t
             self.substeps += taken
             if code == stepper.REACHED:
@@ -242,12 +265,12 @@ class Synchronizer(Transitions):
             self._on_event(code, index, cascade)
             if self.status != 'running' or self.report is not None or stop_at_events:
                 self._finish(t_end)     # the rest of this sample, as advance() does
-                stepper.record(k + 1, self.t, self.y, self.M, self.W, *out)
+                stepper.record(k + 1, self.t, self.y, self.M, self.F, *out)
                 return k + 1
             resume = t_end
 
     def _finish(self, t_end: float) -> None:
-        """Step to ``t_end``; leave W evaluated at the end."""
+        """Step to ``t_end``; leave F and A evaluated at the end."""
         try:
             current = self._run_to(t_end)
         except (ValueError, OverflowError, ZeroDivisionError) as err:
@@ -256,7 +279,7 @@ class Synchronizer(Transitions):
         if self.status == 'running':
             self.t = t_end
         if not current:
-            self._eval(self.y)
+            self.evaluate()
 
     @property
     def time_s(self) -> float:
@@ -269,10 +292,9 @@ class Synchronizer(Transitions):
         p, d = self.p, self.d
         ke = 0.5 * (p.input.inertia_kgm2 * y[W_G] ** 2 + p.output.inertia_kgm2 * y[W_O] ** 2
                     + p.driveline.inertia_kgm2 * y[W_D] ** 2 + p.ring.inertia_kgm2 * y[W_SR] ** 2)
-        m = d.sleeve_mass_kg
-        if self.phase == Phase.FIRST_FREE_FLY and not self.returning:
-            m += d.carried_mass_kg
-        elastic = d.elastic_linkage and not self.velocity_mode
+        # The moving mass, the linkage and the contact phases: the rules of the kernel.
+        m = moving_sleeve_mass(self.P, self.M)
+        elastic = elastic_linkage(self.P)
         ke += 0.5 * m * y[V_SL] ** 2 + 0.5 * p.linkage.mass_kg * y[V_FK] ** 2 * elastic
         pe = 0.5 * p.driveline.stiffness_nm_per_rad * (y[TH_O] - y[TH_D]) ** 2
         y0 = p.detent.preload_compression_m
@@ -281,7 +303,7 @@ class Synchronizer(Transitions):
             pe += 0.5 * p.linkage.stiffness_n_per_m * (y[X_FK] - y[X_SL]) ** 2
         if self.ring_deflection_m:
             pe += 0.5 * p.ring.axial_stiffness_n_per_m * self.ring_deflection_m ** 2
-        if self.phase in _CONTACT_PHASES:
+        if in_dog_contact(int(self._phase)):
             pe += self.contact_energy_j(y)
         return ke + pe
 
@@ -299,13 +321,13 @@ class Synchronizer(Transitions):
         """
         Run the compiled stepper to ``t_end``, calling the handler of each event.
 
-        :return: True if it stopped at ``t_end`` with ``W`` evaluated there
+        :return: True if it stopped at ``t_end`` with ``F`` and ``A`` evaluated there
         """
         cascade = 0
         while t_end - self.t > 1e-12 and self.status == 'running':
             code, index, t, substeps = stepper.advance(
                 self.y, self.t, t_end, self.h_smooth, self.h_contact, GUARD_TABLE, self.P,
-                self.MU, self.M, self.W, self.S)
+                self.MU, self.M, self.C, self.F, self.A, self.PK, self.S)
             self.t = t
             self.substeps += substeps
             if code == stepper.REACHED:
@@ -323,34 +345,48 @@ class Synchronizer(Transitions):
             self._fail(f'transition cascade did not settle in phase {self._phase.public_name}')
         else:
             # The handler changes modes or state; the stepper evaluates there again.
-            EVENTS[self._phase][index][2](self)
+            EVENTS[self._phase][index][2](self.transitions)
             if not all(map(math.isfinite, self.y.tolist())):
                 self._fail(f'non-finite state at t = {self.t:.6f} s in phase '
                            f'{self._phase.public_name}')
 
-    def _eval(self, y: np.ndarray) -> None:
-        rhs(y, self._dy, self.P, self.MU, self.M, self.W)
+    def evaluate(self, y: Optional[np.ndarray] = None) -> None:
+        """Evaluate the right-hand side at ``y`` (default: the state): fill F and A."""
+        rhs(self.y if y is None else y, self._dy, self.P, self.MU, self.M, self.C, self.F,
+            self.A)
 
     def _fail(self, message: str) -> None:
         self.status, self.message = 'failed', message
 
-    # ---------------------------------------------------------------- phase bookkeeping
-    def _enter(self, phase: Phase, reason: str) -> None:
+    # ------------------------------------------- phase bookkeeping (``transitions.Host``)
+    def enter(self, phase: Phase, reason: str) -> None:
+        """Switch to ``phase`` at the current time; log it with ``reason``."""
         self.events.append(PhaseEvent(self.t, self.phase, phase, reason))
         self.phase = phase
         self.tracker.on_phase(self)
 
-    def _note(self, reason: str) -> None:
+    def note(self, reason: str) -> None:
         """Record a mode change inside a phase (kept for the shift report's log)."""
         self.tracker.note(self.t, reason)
 
-    def _finish_shift(self, outcome: str) -> None:
+    def start_shift(self) -> None:
+        """Begin tracking a shift for its report."""
+        self.tracker.start(self)
+
+    @property
+    def shift_active(self) -> bool:
+        """Return True while a shift is tracked (its report is pending)."""
+        return self.tracker.active
+
+    def finish_shift(self, outcome: str) -> None:
+        """End the tracked shift with ``outcome``; its report goes to ``report``."""
         self.report = self.tracker.finish(self, outcome)
 
     def _mesh_arc(self, y: np.ndarray) -> float:
-        return mesh_arc(y, self.P, self.M)
+        return mesh_arc(np.asarray(y, dtype=np.float64), self.P, self.M)
 
-    def _set_mesh_angle(self) -> None:
+    def set_mesh_angle(self) -> None:
+        """Fix the sleeve-to-gap angle at the dog plane (given, or drawn from the seed)."""
         pitch = self.d.dog_pitch_rad
         angle = self.mesh_angle_rad
         if angle is None:

@@ -7,191 +7,270 @@ then calls the handler, which switches phase or mode and applies impacts (plasti
 their kinetic energy loss booked in the ledger).
 """
 
-from typing import Callable, Dict, Tuple
+from typing import Callable, Dict, Optional, Protocol, Tuple
 
 import numpy as np
 
 from synchro_ros.model import guards as G
 from synchro_ros.model.phases import Phase
+from synchro_ros.model.signs import direction
 from synchro_ros.model.state import E_IMPACT, PHI_SR, V_SL, W_G, W_O, W_SR, X_SD, X_SL, X_SR, Y_SD
 
 
-def _sgn(x: float) -> float:
-    return 1.0 if x >= 0.0 else -1.0
+class Host(Protocol):
+    """
+    What the event handlers use of the model they act on (``Synchronizer``).
+
+    They change the state ``y`` in place and the modes, and call back for the
+    bookkeeping of phases and of the shift report.
+    """
+
+    y: np.ndarray
+    phase: Phase
+    ring_mode: str
+    returning: bool
+    cone_stuck: bool
+    detent_released: bool
+    slip_sign: float
+    ring_slip_sign: float
+    index_sign: float
+    block_position_m: float
+    ring_deflection_m: float
+    delta_omega_sync_start: Optional[float]
+    mesh_situation: Optional[str]
+    shift_active: bool             # a shift is being tracked for its report
+    t_cone_required: float         # of the last evaluation (``evaluate``)
+    cone_static_capacity: float
+
+    def enter(self, phase: Phase, reason: str) -> None:
+        """Switch to ``phase`` (logged with ``reason``)."""
+
+    def note(self, reason: str) -> None:
+        """Log a mode change inside a phase."""
+
+    def start_shift(self) -> None:
+        """Begin tracking a shift for its report."""
+
+    def finish_shift(self, outcome: str) -> None:
+        """End the tracked shift with ``outcome`` and make its report."""
+
+    def evaluate(self) -> None:
+        """Evaluate the right-hand side at ``y`` (forces and guard inputs)."""
+
+    def set_mesh_angle(self) -> None:
+        """Fix the sleeve-to-gap angle at the dog plane."""
+
+    def contact_energy_j(self, y: np.ndarray) -> float:
+        """Return the elastic energy in the dog tooth contact at ``y`` [J]."""
 
 
 class Transitions:
-    """Mixin of ``Synchronizer``: the event handlers."""
+    """
+    The event handlers: what each transition does to the model ``host``.
+
+    :param host: the model the handlers act on (its interface: ``Host``)
+    :param params: its ``SynchroParams``
+    :param derived: its ``Derived`` values
+    :param j_hub_ring: inertia of the hub with the ring locked to it [kg*m^2]
+    """
+
+    def __init__(self, host: Host, params: object, derived: object,
+                 j_hub_ring: float) -> None:
+        self.host, self.p, self.d, self.j_hub_ring = host, params, derived, j_hub_ring
 
     # ---------------------------------------------------------------- handlers
     def _impact(self, joule: float) -> None:
-        self.y[E_IMPACT] += max(joule, 0.0)
+        h = self.host
+        h.y[E_IMPACT] += max(joule, 0.0)
 
     def _stop_sleeve(self) -> None:
-        self._impact(0.5 * self.d.sleeve_mass_kg * self.y[V_SL] ** 2)
-        self.y[V_SL] = 0.0
+        h = self.host
+        self._impact(0.5 * self.d.sleeve_mass_kg * h.y[V_SL] ** 2)
+        h.y[V_SL] = 0.0
 
     def _ring_to_hub(self, phi: float) -> None:
         """Lock the ring to the hub at angle ``phi`` (plastic lug impact)."""
-        y, jr, jh = self.y, self.p.ring.inertia_kgm2, self.p.output.inertia_kgm2
+        h = self.host
+        y, jr, jh = h.y, self.p.ring.inertia_kgm2, self.p.output.inertia_kgm2
         w = (jr * y[W_SR] + jh * y[W_O]) / (jr + jh)
         self._impact(0.5 * jr * jh / (jr + jh) * (y[W_SR] - y[W_O]) ** 2)
         y[W_SR] = y[W_O] = w
         y[PHI_SR] = phi
-        self.ring_mode = 'hub'
-        self.cone_stuck = False
-        self.slip_sign = _sgn(y[W_G] - y[W_O])
+        h.ring_mode = 'hub'
+        h.cone_stuck = False
+        h.slip_sign = direction(y[W_G] - y[W_O])
 
     def _merge_gear_hub(self) -> None:
         """Give gear and hub their common speed, conserving momentum."""
-        y, j1, jh = self.y, self.p.input.inertia_kgm2, self.j_hub_ring
+        h = self.host
+        y, j1, jh = h.y, self.p.input.inertia_kgm2, self.j_hub_ring
         w = (j1 * y[W_G] + jh * y[W_O]) / (j1 + jh)
         self._impact(0.5 * j1 * jh / (j1 + jh) * (y[W_G] - y[W_O]) ** 2)
         y[W_G] = y[W_O] = y[W_SR] = w
 
     def _h_shift_start(self) -> None:
-        self._enter(Phase.FIRST_FREE_FLY, 'shift force above the neutral holding force')
-        self.tracker.start(self)
+        h = self.host
+        h.enter(Phase.FIRST_FREE_FLY, 'shift force above the neutral holding force')
+        h.start_shift()
 
     def _h_pull_back(self) -> None:
-        if self.phase == Phase.RING_UNBLOCKING or self.ring_mode != 'hub':
+        h = self.host
+        if h.phase == Phase.RING_UNBLOCKING or h.ring_mode != 'hub':
             self._ring_to_hub(0.0)
         self._release_ring_deflection()
-        self.cone_stuck = False
-        self.slip_sign = _sgn(self.y[W_G] - self.y[W_O])
-        self.returning = True
-        self._enter(Phase.FIRST_FREE_FLY, 'pulled back towards neutral')
+        h.cone_stuck = False
+        h.slip_sign = direction(h.y[W_G] - h.y[W_O])
+        h.returning = True
+        h.enter(Phase.FIRST_FREE_FLY, 'pulled back towards neutral')
 
     def _h_ring_contact(self) -> None:
-        y = self.y
+        h = self.host
+        y = h.y
         self._impact(0.5 * self.d.carried_mass_kg * y[V_SL] ** 2)
         y[X_SR] = y[X_SD] = self.p.ring.axial_gap_m
-        self.ring_slip_sign = _sgn(y[W_G] - y[W_O])
+        h.ring_slip_sign = direction(y[W_G] - y[W_O])
         if abs(y[PHI_SR]) < self.d.index_play_rad:
-            self.ring_mode = 'free'   # not indexed yet: the cone torque turns it
+            h.ring_mode = 'free'   # not indexed yet: the cone torque turns it
         else:
-            self.slip_sign = self.ring_slip_sign
-        self._enter(Phase.PRESYNC, 'ring touches the cone')
+            h.slip_sign = h.ring_slip_sign
+        h.enter(Phase.PRESYNC, 'ring touches the cone')
 
     def _h_neutral_reached(self) -> None:
-        y, dp = self.y, self.p.detent
+        h = self.host
+        y, dp = h.y, self.p.detent
         self._stop_sleeve()
         nk = self.d.detent_nk
         self._impact(0.5 * nk * ((dp.preload_compression_m + y[Y_SD]) ** 2
                                  - dp.preload_compression_m ** 2))
         y[X_SL] = y[X_SR] = y[X_SD] = y[Y_SD] = 0.0
-        self.returning = False
-        self.detent_released = False
-        self._enter(Phase.NEUTRAL, 'sleeve back in neutral')
-        if self.tracker.active:
-            self._finish_shift('aborted')
+        h.returning = False
+        h.detent_released = False
+        h.enter(Phase.NEUTRAL, 'sleeve back in neutral')
+        if h.shift_active:
+            h.finish_shift('aborted')
 
     def _h_detent_release(self) -> None:
-        self.detent_released = True
-        self.y[Y_SD] = self.p.detent.max_compression_m
-        self._note('detent released')
+        h = self.host
+        h.detent_released = True
+        h.y[Y_SD] = self.p.detent.max_compression_m
+        h.note('detent released')
 
     def _h_ring_index(self) -> None:
-        y = self.y
-        self.index_sign = _sgn(y[PHI_SR])
-        self._ring_to_hub(self.index_sign * self.d.index_play_rad)
-        self._note('ring at its index position')
+        h = self.host
+        y = h.y
+        h.index_sign = direction(y[PHI_SR])
+        self._ring_to_hub(h.index_sign * self.d.index_play_rad)
+        h.note('ring at its index position')
 
     def _h_ring_grip(self) -> None:
-        y, j1, jr = self.y, self.p.input.inertia_kgm2, self.p.ring.inertia_kgm2
+        h = self.host
+        y, j1, jr = h.y, self.p.input.inertia_kgm2, self.p.ring.inertia_kgm2
         w = (j1 * y[W_G] + jr * y[W_SR]) / (j1 + jr)
         self._impact(0.5 * j1 * jr / (j1 + jr) * (y[W_G] - y[W_SR]) ** 2)
         y[W_G] = y[W_SR] = w
-        self.ring_mode = 'gear'
-        self._note('ring sticks to the cone before indexing')
+        h.ring_mode = 'gear'
+        h.note('ring sticks to the cone before indexing')
 
     def _h_slip_zero(self) -> None:
         """Karnopp test at zero slip: lock if the static friction can hold."""
+        h = self.host
         self._merge_gear_hub()
-        self.cone_stuck = True
-        self._eval(self.y)
-        if abs(self.t_cone_required) <= self.cone_static_capacity:
-            self._note('cone locked')
+        h.cone_stuck = True
+        h.evaluate()
+        if abs(h.t_cone_required) <= h.cone_static_capacity:
+            h.note('cone locked')
             return
-        self.cone_stuck = False
-        self.slip_sign = _sgn(-self.t_cone_required)
-        self._note('slip reverses (static friction exceeded)')
+        h.cone_stuck = False
+        h.slip_sign = direction(-h.t_cone_required)
+        h.note('slip reverses (static friction exceeded)')
 
     def _h_unstick(self) -> None:
-        self.cone_stuck = False
-        self.slip_sign = _sgn(-self.t_cone_required)
-        self._note('cone breaks loose')
+        h = self.host
+        h.cone_stuck = False
+        h.slip_sign = direction(-h.t_cone_required)
+        h.note('cone breaks loose')
 
     def _h_ring_chamfer(self) -> None:
-        if self.ring_mode != 'hub':
+        h = self.host
+        if h.ring_mode != 'hub':
             self._ring_to_hub(0.0)
-            self._enter(Phase.SECOND_FREE_FLY, 'ring not indexed: sleeve passes unblocked')
+            h.enter(Phase.SECOND_FREE_FLY, 'ring not indexed: sleeve passes unblocked')
             return
         self._stop_sleeve()
-        self.block_position_m = self.y[X_SL] = self.p.sleeve.ring_chamfer_position_m
-        self.delta_omega_sync_start = float(self.y[W_G] - self.y[W_O])
-        self._enter(Phase.SYNCHRONIZATION, 'sleeve on the ring chamfers')
+        h.block_position_m = h.y[X_SL] = self.p.sleeve.ring_chamfer_position_m
+        h.delta_omega_sync_start = float(h.y[W_G] - h.y[W_O])
+        h.enter(Phase.SYNCHRONIZATION, 'sleeve on the ring chamfers')
 
     def _h_locked(self) -> None:
-        self._enter(Phase.RING_UNBLOCKING, 'speeds equal and the cone holds')
-        self.ring_mode = 'gear'
+        h = self.host
+        h.enter(Phase.RING_UNBLOCKING, 'speeds equal and the cone holds')
+        h.ring_mode = 'gear'
 
     def _h_unblocked(self) -> None:
-        slip = self.y[W_G] - self.y[W_O]
+        h = self.host
+        slip = h.y[W_G] - h.y[W_O]
         if abs(slip) > self.p.gear.clash_speed_threshold_rad_s:
             self._clash(f'blocking lost at slip {slip:.3g} rad/s')
             return
         self._merge_gear_hub()
-        self.cone_stuck = True
+        h.cone_stuck = True
         self._h_locked()
 
     def _h_sleeve_released(self) -> None:
+        h = self.host
         self._release_ring_deflection()
-        self._enter(Phase.PRESYNC, 'sleeve force gone: sleeve leaves the chamfers')
+        h.enter(Phase.PRESYNC, 'sleeve force gone: sleeve leaves the chamfers')
 
     def _h_ring_aligned(self) -> None:
+        h = self.host
         # The aligned ring is held by the sleeve teeth and still stuck on the cone: it
         # stops the gear's turning relative to the hub (plastic), then the cone unloads
         # and only drag can re-open a slip (Karnopp test against the residual force).
         self._ring_to_hub(0.0)
         self._merge_gear_hub()
-        self.cone_stuck = True
+        h.cone_stuck = True
         self._release_ring_deflection()
-        self._enter(Phase.SECOND_FREE_FLY, 'sleeve past the ring teeth')
+        h.enter(Phase.SECOND_FREE_FLY, 'sleeve past the ring teeth')
 
     def _h_dog_plane(self) -> None:
-        y = self.y
+        h = self.host
+        y = h.y
         slip = y[W_G] - y[W_O]
         if abs(slip) > self.p.gear.clash_speed_threshold_rad_s:
             self._clash(f'dog teeth met at slip {slip:.3g} rad/s')
             return
-        self._set_mesh_angle()
-        self._enter(Phase.SECOND_BUMP_START, f'dog chamfers reached ({self.mesh_situation})')
+        h.set_mesh_angle()
+        h.enter(Phase.SECOND_BUMP_START, f'dog chamfers reached ({h.mesh_situation})')
 
     def _h_contact(self) -> None:
-        self._enter(Phase.GEAR_TURNING, 'sleeve meets the dog chamfers')
+        h = self.host
+        h.enter(Phase.GEAR_TURNING, 'sleeve meets the dog chamfers')
 
     def _h_chamfers_passed(self) -> None:
-        self._enter(Phase.LAST_FREE_FLY, 'dog chamfers passed')
+        h = self.host
+        h.enter(Phase.LAST_FREE_FLY, 'dog chamfers passed')
 
     def _h_end_stop(self) -> None:
-        self._impact(self.contact_energy_j(self.y))
+        h = self.host
+        self._impact(h.contact_energy_j(h.y))
         self._stop_sleeve()
-        self.y[X_SL] = self.p.sleeve.travel_m
+        h.y[X_SL] = self.p.sleeve.travel_m
         self._merge_gear_hub()
-        self._enter(Phase.ENGAGED, 'sleeve at its end stop')
-        self._finish_shift('engaged')
+        h.enter(Phase.ENGAGED, 'sleeve at its end stop')
+        h.finish_shift('engaged')
 
     def _clash(self, reason: str) -> None:
+        h = self.host
         self._stop_sleeve()
-        self._enter(Phase.CLASH, reason)
-        self._finish_shift('clash')
+        h.enter(Phase.CLASH, reason)
+        h.finish_shift('clash')
 
     def _release_ring_deflection(self) -> None:
-        if self.ring_deflection_m:
+        h = self.host
+        if h.ring_deflection_m:
             k = self.p.ring.axial_stiffness_n_per_m
-            self._impact(0.5 * k * self.ring_deflection_m ** 2)
-            self.ring_deflection_m = 0.0
+            self._impact(0.5 * k * h.ring_deflection_m ** 2)
+            h.ring_deflection_m = 0.0
 
 
 Handler = Callable[[Transitions], None]
