@@ -21,7 +21,7 @@ TEST_ENV := AMENT_PREFIX_PATH=$(abspath $(VENV)) \
 	ROS_DOMAIN_ID=$(ROS_DOMAIN_ID)
 
 DEPS_STAMP := $(VENV)/.synchro_deps.stamp
-WARM_UP := from synchro_ros.model.jit import warm_up; warm_up()
+WARM_UP := from synchro_ros.model.simulate import warm_up; warm_up()
 INSTALL_STAMP := $(VENV)/.synchro_install.stamp
 PACKAGE_SOURCES := $(shell find synchro_ros config foxglove resource -type f \
 	\( -name '*.py' -o -name '*.yaml' -o -name '*.json' -o -path 'resource/*' \) \

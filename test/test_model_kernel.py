@@ -156,3 +156,16 @@ def test_energy_uses_the_mass_moving_with_the_sleeve():
     assert sync.energy_j() == pytest.approx(0.5 * (d.sleeve_mass_kg + d.carried_mass_kg))
     sync.returning = True
     assert sync.energy_j() == pytest.approx(0.5 * d.sleeve_mass_kg)
+
+
+def test_a_changed_kernel_source_empties_the_numba_cache(tmp_path):
+    (tmp_path / 'layout.py').write_text('A = 1\n')
+    cache = tmp_path / '__pycache__'
+    cache.mkdir()
+    assert not jit.drop_stale_cache(tmp_path)          # stamps the cache
+    (cache / 'stepper.advance-1.py311.nbi').write_text('compiled with A = 1')
+    assert not jit.drop_stale_cache(tmp_path)          # same sources: kept
+    assert (cache / 'stepper.advance-1.py311.nbi').exists()
+    (tmp_path / 'layout.py').write_text('A = 2\n')     # another module changed
+    assert jit.drop_stale_cache(tmp_path)
+    assert not list(cache.glob('*.nbi'))

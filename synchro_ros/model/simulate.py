@@ -187,3 +187,8 @@ def _run_series(sync: Synchronizer, profile: Profile, sample_s: float, n_max: in
     commands = list(zip(starts[:k].tolist(), [sample_s] * k, knob[:k].tolist(),
                         velocity[:k].tolist()))
     return k, report, events, commands
+
+
+def warm_up() -> None:
+    """Compile the kernel, or load it from the cache, by simulating a short shift."""
+    simulate()

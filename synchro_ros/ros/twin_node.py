@@ -33,7 +33,7 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.model import Command, Phase, Synchronizer
-from synchro_ros.model.jit import warm_up
+from synchro_ros.model.simulate import warm_up
 from synchro_ros.ros import twin_core as core
 from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.twin_control import stamp, TwinControl
