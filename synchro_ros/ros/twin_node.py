@@ -35,7 +35,7 @@ from std_srvs.srv import SetBool, Trigger
 from synchro_ros.errors import SynchroError
 from synchro_ros.io.twin_session import encode_joints, report_items, report_summary
 from synchro_ros.model import Command, Phase, Synchronizer
-from synchro_ros.model.jit import warm_up
+from synchro_ros.model.simulate import warm_up
 from synchro_ros.ros import qos
 from synchro_ros.ros import twin_core as core
 from synchro_ros.ros import twin_guard
