@@ -12,6 +12,7 @@ import time
 
 from builtin_interfaces.msg import Time
 from mcap.reader import make_reader
+import pytest
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
 from synchro_ros.ros import twin_core as core
@@ -94,13 +95,21 @@ def sigterm_seconds(proc) -> float:
     return time.monotonic() - t0
 
 
-def test_expensive_steps_at_factor_100_leave_services_diagnostics_and_stop() -> None:
+@pytest.mark.parametrize('params, behind', [
     # The reproducer of issue 11: 50 model steps of 10 us per 0.5 ms publish period at
     # factor 100 ask ~100x what a core can step. Before the wall-time budget each tick
     # held the lock for up to 10 s: services timed out at 30 s, /diagnostics was silent
-    # for > 15 s and SIGTERM took 46-80 s.
-    proc = start_twin('/trt1', 'real_time_factor:=100.0', 'publish_rate_hz:=2000.0',
-                      'physics.max_step_s:=0.00001')
+    # for > 15 s and SIGTERM took 46-80 s (23.6 s in one run here).
+    (('real_time_factor:=100.0', 'publish_rate_hz:=2000.0', 'physics.max_step_s:=0.00001'),
+     True),
+    # One publish step of 100 000 model steps (1-2 s of CPU): the lock is handed off
+    # inside it, and a stop cuts it short.
+    (('real_time_factor:=100.0', 'publish_rate_hz:=1.0', 'physics.max_step_s:=0.00001'),
+     False),
+], ids=['2kHz', '1Hz'])
+def test_expensive_steps_at_factor_100_leave_services_diagnostics_and_stop(
+        params: tuple, behind: bool) -> None:
+    proc = start_twin('/trt1', *params)
     probe = Probe('/trt1')
     try:
         probe.wait_ready()
@@ -113,8 +122,9 @@ def test_expensive_steps_at_factor_100_leave_services_diagnostics_and_stop() -> 
         assert probe.spin_until(lambda: len(probe.diagnostics) >= seen + 2, 6.0), \
             f'{len(probe.diagnostics) - seen} /diagnostics in {time.monotonic() - t0:.1f} s'
         diag = probe.diag()
-        assert int(diag['dropped_steps']) > 0, diag     # it could not keep up, and says so
-        assert float(diag['real_time_factor_achieved']) < 100.0, diag
+        if behind:      # it could not keep up, and says so
+            assert int(diag['dropped_steps']) > 0, diag
+            assert float(diag['real_time_factor_achieved']) < 100.0, diag
         stop_s = sigterm_seconds(proc)
         assert proc.returncode == 0, stop_twin(proc)
         print(f'~/pause answered in {answer_s:.3f} s; SIGTERM to exit {stop_s:.3f} s; '

@@ -268,12 +268,14 @@ class TwinNode(TwinControl, Node):
         dt = period_ns * 1e-9 / substeps
         recording = self.recording.active
         # Between model steps only when this publish step outlasts a period.
-        late_s = self._now_s() + self._loop.period_s
+        late_s, loop = self._now_s() + self._loop.period_s, self._loop
         for _ in range(substeps):
             if lock.waiting and self._now_s() > late_s and lock.hand_off():
-                if self.sync is not sync or self._loop.stopping:
-                    return False    # reset or stopped meanwhile: the rest is void
+                if self.sync is not sync:
+                    return False    # reset meanwhile: the rest is void
                 recording = self.recording.active
+            if loop.stopping:
+                return False        # the twin stops: so does a long publish step
             if recording:
                 self.recording.note_step(self.model_epoch_ns * 1e-9 + sync.t, dt,
                                          command.knob_force_n, command.sleeve_velocity_m_s)
