@@ -72,7 +72,7 @@ def stop(proc: subprocess.Popen) -> None:
 
 def twin_cmd(namespace: str, *params: str) -> List[str]:
     """Return the command line of a twin in ``namespace``."""
-    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
+    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_main', '--ros-args',
            '-r', f'__ns:={namespace}']
     for p in params:
         cmd += ['-p', p]
@@ -275,7 +275,7 @@ def instrumented_twin(stats_path: str, ros_args: List[str]) -> int:
     The wrapper adds one ``perf_counter()`` per publish period: the intervals seen by
     the twin itself, free of the probe's own scheduling delays.
     """
-    from synchro_ros.ros import twin_node
+    from synchro_ros.ros import twin_main, twin_node
     stamps: List[float] = []
     advance = twin_node.TwinNode._advance
 
@@ -285,7 +285,7 @@ def instrumented_twin(stats_path: str, ros_args: List[str]) -> int:
         return done
 
     twin_node.TwinNode._advance = timed_advance
-    code = twin_node.main(ros_args)
+    code = twin_main.main(ros_args)
     stamps = [t for t in stamps if t > stamps[0] + 2.0]   # past the warm-up
     intervals = [b - a for a, b in zip(stamps, stamps[1:])]
     with open(stats_path, 'w') as out:

@@ -120,7 +120,7 @@ def main() -> int:
     one = run_setup([twin_cmd('/bt_one', rate)], ['/bt_one'], args.window)
     print(describe('one twin', one), flush=True)
     names = [f'/bt_in{k}' for k in range(1, args.count + 1)]
-    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--namespaces', ','.join(names),
+    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_main', '--namespaces', ','.join(names),
            '--ros-args', '-p', rate]
     inproc = run_setup([cmd], names, args.window)
     print(describe(f'{args.count} twins, one process', inproc), flush=True)

@@ -77,7 +77,7 @@ def test_invalid_topic_name_at_start_is_a_config_error(ctx) -> None:
 def _run_twin(*params: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     args = [a for p in params for a in ('-p', p)]
-    return subprocess.run([sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
+    return subprocess.run([sys.executable, '-m', 'synchro_ros.ros.twin_main', '--ros-args',
                            '-r', '__ns:=/confined', *args], env=env, capture_output=True,
                           text=True, timeout=60)
 

@@ -28,7 +28,7 @@ def test_a_second_twin_of_the_same_name_exits_2_unless_allowed() -> None:
     try:
         probe.wait_ready()
         probe.spin_for(4.5)     # past the first one's own window (else it is the one to go)
-        cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
+        cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_main', '--ros-args',
                '-r', '__ns:=/trt4']
         t0 = time.monotonic()
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=30)

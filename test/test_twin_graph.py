@@ -43,7 +43,7 @@ DISCOVERY_S = 15.0
 
 def start_twin(namespace: str, *params: str) -> subprocess.Popen:
     """Start synchro_twin in its own process group with ``-p`` parameters."""
-    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
+    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_main', '--ros-args',
            '-r', f'__ns:={namespace}']
     for p in params:
         cmd += ['-p', p]

@@ -350,7 +350,7 @@ def test_the_tick_runs_in_its_own_thread_and_a_failure_stops_it(ctx) -> None:
 def test_invalid_start_parameter_exits_2_with_one_line() -> None:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.run(
-        [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args', '-p',
+        [sys.executable, '-m', 'synchro_ros.ros.twin_main', '--ros-args', '-p',
          'model.cone.half_angle_deg:=40.0'], env=env, capture_output=True, text=True,
         timeout=60)
     assert proc.returncode == 2
@@ -363,7 +363,7 @@ def test_invalid_start_parameter_exits_2_with_one_line() -> None:
 _FAULTY_TWIN = """
 import sys
 from synchro_ros.model import synchronizer
-from synchro_ros.ros import twin_node
+from synchro_ros.ros import twin_main
 step, calls = synchronizer.Synchronizer.step, [0]
 
 
@@ -375,7 +375,7 @@ def faulty(self, *args):
 
 
 synchronizer.Synchronizer.step = faulty
-sys.exit(twin_node.main(sys.argv[1:]))
+sys.exit(twin_main.main(sys.argv[1:]))
 """
 
 

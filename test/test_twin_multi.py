@@ -74,7 +74,7 @@ class MultiProbe:
 
 @pytest.fixture(scope='module')
 def twins():
-    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--namespaces',
+    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_main', '--namespaces',
            ','.join(NAMESPACES), '--ros-args', '-p', 'publish_rate_hz:=100',
            '-p', 'real_time_factor:=2.0']
     proc = subprocess.Popen(cmd, env=dict(os.environ, PYTHONUNBUFFERED='1'),
@@ -115,7 +115,7 @@ def test_each_twin_publishes_and_shifts_in_its_own_namespace(twins) -> None:
 
 @pytest.mark.parametrize('value', ['', '/a,/a', 'x,,/'])
 def test_bad_namespaces_exit_2(value: str) -> None:
-    proc = subprocess.run([sys.executable, '-m', 'synchro_ros.ros.twin_node', '--namespaces',
+    proc = subprocess.run([sys.executable, '-m', 'synchro_ros.ros.twin_main', '--namespaces',
                            value], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert '--namespaces' in proc.stderr and 'Traceback' not in proc.stderr

@@ -64,7 +64,7 @@ def test_an_unsecured_peer_cannot_command_a_twin_under_sros2(tmp_path: pathlib.P
     if shutil.which('openssl') is None:
         pytest.skip('SROS2 keystore: no openssl executable to make one')
     keystore = make_keystore(tmp_path / 'keystore', [TWIN, COMMANDER])
-    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
+    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_main', '--ros-args',
            '-r', f'__ns:={NS}', '--enclave', TWIN]
     twin = subprocess.Popen(cmd, env=secure_env(keystore), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)

@@ -83,7 +83,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     env = demo_env()
     out_dir = Path(args.output_dir).resolve()
-    twin_cmd: List[str] = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
+    twin_cmd: List[str] = [sys.executable, '-m', 'synchro_ros.ros.twin_main', '--ros-args',
                            '-r', f'__ns:={NAMESPACE}', '-p', f'preset:={args.preset}']
     if not args.no_record:
         twin_cmd += ['-p', 'recording.enabled:=true', '-p', f'recording.directory:={out_dir}']

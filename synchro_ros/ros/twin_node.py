@@ -11,28 +11,20 @@ and parameters: docs/interfaces.md.
 """
 
 import math
-import signal
-import sys
-import threading
 import time
 import traceback
-from typing import Any, Callable, List, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rclpy.type_support import check_is_valid_msg_type
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
-from synchro_ros.errors import SynchroError
 from synchro_ros.io.twin_session import encode_joints, report_items, report_summary
 from synchro_ros.model import Command, Phase, Synchronizer
 from synchro_ros.model.simulate import warm_up
@@ -48,13 +40,6 @@ from synchro_ros.ros.twin_state import TwinState
 FAST_PERIOD_S = 0.005   # real_time_factor 0: tick period ...
 FAST_BUDGET_S = 0.004   # ... and wall time spent stepping per tick (the rest: executor)
 TICK_BUDGET = 0.8       # wall time stepping per tick / period; steps left are due again
-USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--allow-duplicate] '
-         '[--ros-args '
-         '-p NAME:=VALUE ... -r __ns:=/NAMESPACE --params-file FILE]\n'
-         '--namespaces runs one twin per namespace in this process (one executor).\n'
-         '--allow-duplicate runs even if a node of the same name is on the graph.\n'
-         'The synchronizer digital twin. Parameters and topics: README.md, '
-         'docs/interfaces.md.')
 
 
 class TwinNode(Node):
@@ -282,12 +267,14 @@ class TwinNode(Node):
         dt = period_ns * 1e-9 / substeps
         active = recording.active
         # Between model steps only when this publish step outlasts a period.
-        late_s = self._now_s() + self._loop.period_s
+        late_s, loop = self._now_s() + self._loop.period_s, self._loop
         for _ in range(substeps):
             if lock.waiting and self._now_s() > late_s and lock.hand_off():
-                if twin.sync is not sync or self._loop.stopping:
-                    return False    # reset or stopped meanwhile: the rest is void
+                if twin.sync is not sync:
+                    return False    # reset meanwhile: the rest is void
                 active = recording.active
+            if loop.stopping:
+                return False        # the twin stops: so does a long publish step
             if active:
                 recording.note_step(twin.model_epoch_ns * 1e-9 + sync.t, dt,
                                     command.knob_force_n, command.sleeve_velocity_m_s)
@@ -348,80 +335,3 @@ class TwinNode(Node):
         for _, sub in self._command_subs:
             sub.destroy_when_not_in_use()
         super().destroy_node()
-
-
-def make_twins(namespaces: Optional[List[str]]) -> List[TwinNode]:
-    """
-    Construct one twin per namespace (one twin without namespaces); none started.
-
-    :param namespaces: the namespaces of ``--namespaces``, or None.
-    :return: the nodes.
-    :raises SynchroError: for an invalid parameter (the nodes built so far destroyed).
-    """
-    nodes: List[TwinNode] = []
-    try:
-        for namespace in namespaces or [None]:
-            nodes.append(TwinNode() if namespace is None else TwinNode(namespace=namespace))
-    except (SynchroError, _rclpy.RCLError):
-        for node in nodes:
-            node.close()
-            node.destroy_node()
-        raise
-    return nodes
-
-
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Run ``synchro_twin`` until SIGINT or SIGTERM; exit 2 for an invalid parameter."""
-    argv = list(sys.argv if argv is None else ['synchro_twin', *argv])
-    extra = remove_ros_args(argv)[1:]
-    if extra in (['-h'], ['--help']):
-        print(USAGE)
-        return 0
-    try:
-        namespaces, allow_duplicate = core.parse_args(extra)
-    except ValueError as err:
-        print(f'synchro_twin: {err}', file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    try:
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as err:  # noqa: B902 - rcl reports bad --ros-args as RCLError
-        print(f'synchro_twin: bad ROS arguments: {str(err).splitlines()[0]}', file=sys.stderr)
-        return 2
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    try:
-        nodes = make_twins(namespaces)
-    except (SynchroError, _rclpy.RCLError) as err:
-        # RCLError: rcl cannot make the node (e.g. security asked of a DDS without it).
-        print(f'synchro_twin: {" ".join(str(err).split())}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    for node in nodes:
-        node.start()
-    executor = SingleThreadedExecutor()
-    for node in nodes:
-        executor.add_node(node)
-    core.settle_gc()
-    # A 5 Hz timer doing nothing wakes the loop: a signal or a failed stepping thread is
-    # seen within 0.2 s.
-    nodes[0].create_timer(0.2, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
-    duplicates = None if allow_duplicate else twin_guard.DuplicateCheck(
-        [node.get_fully_qualified_name() for node in nodes])
-    try:
-        refusal = twin_guard.spin(executor, nodes, stop, duplicates)
-        if refusal:
-            print(f'synchro_twin: {refusal}', file=sys.stderr)
-            return 2
-    finally:
-        for node in nodes:
-            node.close()
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 1 if any(node.failure for node in nodes) else 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
