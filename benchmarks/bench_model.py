@@ -19,7 +19,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / 'test'))
 
 from model_helpers import closed_form_sync_time, ideal_params, run  # noqa: E402
 from synchro_ros.io.config import load_preset  # noqa: E402
-from synchro_ros.model import InitialState, simulate, StepProfile  # noqa: E402
+from synchro_ros.model import closed_forms, InitialState, simulate, StepProfile  # noqa: E402
 
 
 def closed_form_errors() -> None:
@@ -31,7 +31,7 @@ def closed_form_errors() -> None:
         rep = run(p, force, *speeds).report
         dw0 = rep['delta_omega_at_sync_start_rad_s']
         t_ref = closed_form_sync_time(p, force, dw0)
-        w_ref = 0.5 * p.input.inertia_kgm2 * dw0 ** 2
+        w_ref = closed_forms.friction_work_j(p.input.inertia_kgm2, dw0)
         print(f'  {preset:14s} t_s {rep["sync_time_s"]:.6f} s vs {t_ref:.6f} s '
               f'({rep["sync_time_s"] / t_ref - 1:+.2e}), '
               f'W {rep["sync_friction_work_j"]:.4f} J vs {w_ref:.4f} J '

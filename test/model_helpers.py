@@ -1,9 +1,9 @@
 """Shared builders for the model tests: ideal parameter sets next to their closed forms."""
 
-import math
 from typing import Any, Dict, Optional
 
 from synchro_ros.io.config import load_preset
+from synchro_ros.model import closed_forms
 from synchro_ros.model import Command, InitialState, Phase, simulate, StepProfile, \
     Synchronizer, SynchroParams
 
@@ -27,18 +27,13 @@ def ideal_params(preset: str = 'passenger_car', **over: Any) -> SynchroParams:
 
 def sync_constants(p: SynchroParams) -> Dict[str, float]:
     """Return sin(alpha) and the summed cone radius of ``p``."""
-    c = p.cone
-    radius = sum(c.mean_radius_m - k * c.radius_step_m for k in range(c.count))
-    return {'sin_alpha': math.sin(math.radians(c.half_angle_deg)), 'radius_m': radius}
+    return {'sin_alpha': closed_forms.sin_alpha(p), 'radius_m': closed_forms.cone_radius_sum_m(p)}
 
 
 def closed_form_sync_time(p: SynchroParams, force_n: float, dw0: float,
                           inertia: Optional[float] = None) -> float:
     """t_s = J * dw0 * sin(alpha) / (mu * F * R_c)."""
-    k = sync_constants(p)
-    j = p.input.inertia_kgm2 if inertia is None else inertia
-    return j * abs(dw0) * k['sin_alpha'] / (p.cone.friction_coefficient * force_n
-                                            * k['radius_m'])
+    return closed_forms.sync_time_s(p, force_n, dw0, inertia)
 
 
 def run(p: SynchroParams, force_n: float = 400.0, w_in: float = 300.0, w_out: float = 210.0,

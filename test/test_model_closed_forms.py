@@ -5,7 +5,7 @@ import math
 from model_helpers import closed_form_sync_time, ideal_params, run, run_until, \
     sync_constants
 import pytest
-from synchro_ros.model import Command, InitialState, Phase, Synchronizer
+from synchro_ros.model import closed_forms, Command, InitialState, Phase, Synchronizer
 
 PRESETS = ('passenger_car', 'heavy_truck')
 FORCES = {'passenger_car': 400.0, 'heavy_truck': 2500.0}
@@ -18,7 +18,7 @@ def test_constant_force_sync_time_and_work(preset):
     rep = run(p, FORCES[preset], *SPEEDS[preset]).report
     dw0 = rep['delta_omega_at_sync_start_rad_s']
     t_ref = closed_form_sync_time(p, FORCES[preset], dw0)
-    w_ref = 0.5 * p.input.inertia_kgm2 * dw0 ** 2
+    w_ref = closed_forms.friction_work_j(p.input.inertia_kgm2, dw0)
     assert rep['completed']
     assert rep['sync_time_s'] == pytest.approx(t_ref, rel=0.01)
     assert rep['sync_friction_work_j'] == pytest.approx(w_ref, rel=0.02)

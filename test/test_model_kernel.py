@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset
-from synchro_ros.model import (Command, FORCE_NAMES, Phase, RampProfile, simulate, StepProfile,
-                               Synchronizer, VelocityProfile)
+from synchro_ros.model import (Command, FORCE_NAMES, make_profile, Phase, RampProfile, simulate,
+                               StepProfile, Synchronizer, VelocityProfile)
 from synchro_ros.model import jit, layout
 from synchro_ros.model.dynamics import in_dog_contact
 from synchro_ros.model.signs import direction, signum
@@ -169,3 +169,20 @@ def test_a_changed_kernel_source_empties_the_numba_cache(tmp_path):
     (tmp_path / 'layout.py').write_text('A = 2\n')     # another module changed
     assert jit.drop_stale_cache(tmp_path)
     assert not list(cache.glob('*.nbi'))
+
+
+def test_simulate_with_a_model_refuses_the_arguments_it_would_ignore():
+    sync = Synchronizer(CAR.params, CAR.initial, 0.05)
+    for kw in ({'params': CAR.params}, {'initial': CAR.initial}, {'mesh_angle_rad': 0.1},
+               {'seed': 3}, {'actuation_mode': 'velocity'}):
+        with pytest.raises(ConfigError, match=next(iter(kw))):
+            simulate(model=sync, **kw)
+    assert simulate(model=sync, duration_s=0.01).status == 'running'
+
+
+def test_one_profile_builder_for_force_and_velocity_actuation():
+    assert make_profile('ramp', 70.0, 900.0) == RampProfile(70.0, 900.0)
+    assert make_profile('step', 70.0, actuation_mode='velocity',
+                        sleeve_velocity_m_s=0.2) == VelocityProfile(0.2)
+    with pytest.raises(ConfigError, match='profile'):
+        make_profile('sine', 70.0)

@@ -12,7 +12,7 @@ import time
 from model_helpers import IDEAL
 import numpy as np
 import pytest
-from synchro_ros.cli import sim
+from synchro_ros.cli import sim, sim_batch
 from synchro_ros.studies import batch_runs
 
 IDEAL_SET = [a for key, value in IDEAL.items() for a in ('--set', f'model.{key}={value}')]
@@ -133,7 +133,7 @@ def test_progress_bar_only_on_a_terminal():
             return True
     tty, pipe = Tty(), io.StringIO()
     for stream in (tty, pipe):
-        bar = batch_runs.ProgressBar(stream)
+        bar = sim_batch.ProgressBar(stream)
         bar(1, 4)
         bar(4, 4)
     assert '\r[' in tty.getvalue() and '4/4 runs' in tty.getvalue()

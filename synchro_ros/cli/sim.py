@@ -18,8 +18,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.io.config import load_preset, Preset
-from synchro_ros.model import (DriverProfile, InitialState, RampProfile, simulate,
-                               SimulationResult, StepProfile, VelocityProfile)
+from synchro_ros.model import InitialState, make_profile, simulate, SimulationResult
 
 
 class _Parser(argparse.ArgumentParser):
@@ -126,14 +125,8 @@ def run_shift(args: argparse.Namespace) -> SimulationResult:
 
 def _simulate(args: argparse.Namespace, preset: Preset, initial: InitialState,
               force: float) -> SimulationResult:
-    if args.actuation == 'velocity':
-        profile = VelocityProfile(args.sleeve_velocity)
-    elif args.profile == 'step':
-        profile = StepProfile(force)
-    elif args.profile == 'ramp':
-        profile = RampProfile(force, args.ramp_rate)
-    else:
-        profile = DriverProfile(force)
+    profile = make_profile(args.profile, force, args.ramp_rate, args.actuation,
+                           args.sleeve_velocity)
     return simulate(preset.params, profile, initial, args.mesh_angle, args.seed,
                     args.duration, args.sample, actuation_mode=args.actuation)
 

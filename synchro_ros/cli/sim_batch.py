@@ -9,7 +9,8 @@ Ctrl-C stops the batch, writes what finished and exits with status 130.
 
 import argparse
 import sys
-from typing import Any, Dict, List, Optional, Sequence
+import time
+from typing import Any, Dict, List, Optional, Sequence, TextIO
 
 from synchro_ros.cli.sim import _Parser, add_shift_options, shift_setup
 from synchro_ros.errors import ConfigError, SynchroError
@@ -22,6 +23,38 @@ SUMMARY_KEYS = ('sync_time_s', 'shift_time_s', 'delta_omega_at_sync_start_rad_s'
                 'peak_sleeve_force_n', 'second_bump_peak_n', 'second_bump_ratio',
                 'cone_friction_work_j', 'specific_friction_work_j_mm2',
                 'ring_temperature_rise_k', 'energy_balance_error')
+
+
+class ProgressBar:
+    """A one-line progress bar on a terminal stream; silent when it is not a TTY."""
+
+    def __init__(self, stream: TextIO, label: str = 'runs', width: int = 30) -> None:
+        self.stream = stream
+        self.label = label
+        self.width = width
+        self.enabled = bool(getattr(stream, 'isatty', lambda: False)())
+        self.start = time.monotonic()
+        self._line_open = False
+
+    def __call__(self, done: int, total: int) -> None:
+        """Redraw the bar for ``done`` of ``total``."""
+        if not self.enabled or total <= 0:
+            return
+        filled = int(self.width * done / total)
+        elapsed = time.monotonic() - self.start
+        self.stream.write(f'\r[{"#" * filled}{"." * (self.width - filled)}] {done}/{total} '
+                          f'{self.label} {elapsed:.1f} s')
+        self._line_open = done < total
+        if not self._line_open:
+            self.stream.write('\n')
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End the line if the bar was drawn and not finished."""
+        if self._line_open:
+            self.stream.write('\n')
+            self.stream.flush()
+            self._line_open = False
 
 
 def build_parser(command: str) -> argparse.ArgumentParser:
@@ -150,7 +183,7 @@ def main(command: str, argv: Sequence[str]) -> int:
     except KeyboardInterrupt:
         print(f'{prog}: interrupted before any run', file=sys.stderr)
         return 130
-    bar = batch_runs.ProgressBar(sys.stderr)
+    bar = ProgressBar(sys.stderr)
     status = 0
     try:
         try:

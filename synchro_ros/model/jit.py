@@ -71,4 +71,3 @@ def kernel(fn: Callable = None, inline: bool = False) -> Callable:
         return fn
     return _njit(cache=True, error_model='numpy', nogil=True, _nrt=False,
                  inline='always' if inline else 'never')(fn)
-

@@ -89,12 +89,18 @@ class VelocityProfile:
         return np.zeros_like(t_s), np.full_like(t_s, self.velocity_m_s)
 
 
-def make_profile(name: str, force_n: float, ramp_rate_n_per_s: float = 2000.0) -> Profile:
+def make_profile(name: str, force_n: float, ramp_rate_n_per_s: float = 2000.0,
+                 actuation_mode: str = 'force', sleeve_velocity_m_s: float = 0.1) -> Profile:
     """
-    Build a force profile by its public name.
+    Build the command profile of a run: the one place profiles are made from options.
+
+    A force profile by its public name, or in velocity actuation the constant sleeve
+    velocity (the name and the force are then unused).
 
     :raises ConfigError: for an unknown name
     """
+    if actuation_mode == 'velocity':
+        return VelocityProfile(sleeve_velocity_m_s)
     if name == 'step':
         return StepProfile(force_n)
     if name == 'ramp':
@@ -128,9 +134,20 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
     Run one shift offline until it ends (plus ``settle_s``) or ``duration_s`` passes.
 
     :param sample_s: output sample period (the model substeps internally)
+    :param model: a model to run on from its current state, instead of a new one made
+        of ``params``, ``initial``, ``mesh_angle_rad``, ``seed`` and ``actuation_mode``
     :return: the samples, every phase transition and the report (None if the shift
         did not end within ``duration_s``)
+    :raises ConfigError: for ``model`` together with any of the arguments it replaces
     """
+    if model is not None:
+        given = [name for name, value, default in (
+            ('params', params, None), ('initial', initial, None),
+            ('mesh_angle_rad', mesh_angle_rad, None), ('seed', seed, 0),
+            ('actuation_mode', actuation_mode, 'force')) if value != default]
+        if given:
+            raise ConfigError(f'simulate(model=...) runs the model as it is; '
+                              f'{", ".join(given)} would be ignored')
     sync = model or Synchronizer(params, initial, mesh_angle_rad, seed, actuation_mode)
     n_max = int(math.ceil(duration_s / sample_s))
     times, phases = np.empty(n_max + 1), np.empty(n_max + 1, dtype=np.int64)

@@ -19,7 +19,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from synchro_ros.errors import ConfigError, ModelFault
-from synchro_ros.model import contact, layout as L, stepper
+from synchro_ros.model import contact, layout as L, mesh_angle, stepper
 from synchro_ros.model.derived import Derived
 from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, mesh_arc, \
     moving_sleeve_mass, rhs
@@ -97,7 +97,7 @@ class Synchronizer:
         if seed is not None:
             self.seed = int(seed)
         pitch = self.d.dog_pitch_rad
-        if mesh_angle_rad is not None and math.isfinite(mesh_angle_rad):
+        if mesh_angle.given(mesh_angle_rad) is not None:
             if not 0.0 <= mesh_angle_rad < pitch:
                 raise ConfigError(f'mesh_angle_rad = {mesh_angle_rad} is out of range '
                                   f'[0, {pitch:.6g}) (one dog pitch)')
@@ -390,7 +390,7 @@ class Synchronizer:
         pitch = self.d.dog_pitch_rad
         angle = self.mesh_angle_rad
         if angle is None:
-            angle = self.rng.uniform(0.0, pitch)
+            angle = mesh_angle.draw(self.rng, pitch)
         self.mesh_angle_used_rad = angle
         self.mesh_offset_rad = angle - (self.y[TH_O] - self.y[TH_G])
         self.mesh_situation = classify_mesh(self.d, self._mesh_arc(self.y))

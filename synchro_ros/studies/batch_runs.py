@@ -3,7 +3,7 @@ Batches of shifts: run specifications, sweeps, Monte Carlo, summaries, CSV and J
 
 Everything goes through :func:`run_many`, which runs :func:`synchro_ros.model.simulate`
 (its compiled kernel, about 1 ms per car shift) for each run, with concrete mesh
-angles drawn here from the seed.
+angles drawn from the seed as the model draws them (``model.mesh_angle``).
 
 No matplotlib here: the module is pure (numpy and the model).
 """
@@ -12,15 +12,15 @@ import csv
 from dataclasses import dataclass, field
 import json
 import math
-import random
-import time
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, TextIO
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
 from synchro_ros.errors import ConfigError
 from synchro_ros.model import (InitialState, make_profile, param_specs, REPORT_KEYS,
-                               simulate, SynchroParams, VelocityProfile)
+                               simulate, SynchroParams)
+from synchro_ros.model import mesh_angle
+from synchro_ros.model.mesh_angle import dog_pitch_rad
 from synchro_ros.studies.common import csv_cell
 
 RUN_OPTIONS = ('force', 'input_speed', 'output_speed', 'mesh_angle', 'delta_omega')
@@ -70,10 +70,8 @@ def simulate_one(spec: RunSpec, options: RunOptions) -> Report:
 
     The run stops at the report (no settling time after it: a batch keeps only reports).
     """
-    if options.actuation_mode == 'velocity':
-        profile = VelocityProfile(options.sleeve_velocity_m_s)
-    else:
-        profile = make_profile(options.profile, spec.knob_force_n, options.ramp_rate_n_per_s)
+    profile = make_profile(options.profile, spec.knob_force_n, options.ramp_rate_n_per_s,
+                           options.actuation_mode, options.sleeve_velocity_m_s)
     result = simulate(spec.params, profile, spec.initial, spec.mesh_angle_rad, 0,
                       options.duration_s, options.sample_s, 0.0,
                       actuation_mode=options.actuation_mode)
@@ -112,11 +110,6 @@ class BaseRun:
     seed: int = 0
 
 
-def dog_pitch_rad(params: SynchroParams) -> float:
-    """Return the dog-tooth pitch 2*pi/N [rad] (the range of the mesh angle)."""
-    return 2.0 * math.pi / params.gear.dog_teeth
-
-
 def check_key(key: str) -> None:
     """
     Check that ``key`` is a run option or a model parameter ``model.<group>.<name>``.
@@ -138,8 +131,8 @@ _SPECS = {spec.key[6:] if spec.key.startswith('model.') else spec.key: spec
 def _mesh(base: BaseRun, params: SynchroParams, angle: Optional[float]) -> float:
     """Return a concrete mesh angle: ``angle``, else drawn like the model draws it."""
     pitch = dog_pitch_rad(params)
-    if angle is None or not math.isfinite(angle):
-        return random.Random(base.seed).uniform(0.0, pitch)
+    if mesh_angle.given(angle) is None:
+        return mesh_angle.first_draw(base.seed, pitch)
     if not 0.0 <= angle < pitch:
         raise ConfigError(f'mesh_angle_rad = {angle} is out of range [0, {pitch:.6g}) '
                           f'(2*pi/{params.gear.dog_teeth})')
@@ -249,7 +242,7 @@ def montecarlo_specs(base: BaseRun, runs: int, seed: int,
                           base.mesh_angle_rad, base.seed)
             inputs[key] = value
         mesh = base.mesh_angle_rad
-        if mesh is None or not math.isfinite(mesh):
+        if mesh_angle.given(mesh) is None:
             mesh = fraction * dog_pitch_rad(run.params)
         mesh = _mesh(run, run.params, mesh)
         specs.append(RunSpec(run.params, run.initial, run.knob_force_n, mesh, inputs))
@@ -394,34 +387,3 @@ def to_json(recs: Sequence[Mapping[str, Any]], summary: Mapping[str, Any],
     doc.update(extra)
     return json.dumps(_json_safe(doc), allow_nan=False, default=str)
 
-
-class ProgressBar:
-    """A one-line progress bar on a terminal stream; silent when it is not a TTY."""
-
-    def __init__(self, stream: TextIO, label: str = 'runs', width: int = 30) -> None:
-        self.stream = stream
-        self.label = label
-        self.width = width
-        self.enabled = bool(getattr(stream, 'isatty', lambda: False)())
-        self.start = time.monotonic()
-        self._line_open = False
-
-    def __call__(self, done: int, total: int) -> None:
-        """Redraw the bar for ``done`` of ``total``."""
-        if not self.enabled or total <= 0:
-            return
-        filled = int(self.width * done / total)
-        elapsed = time.monotonic() - self.start
-        self.stream.write(f'\r[{"#" * filled}{"." * (self.width - filled)}] {done}/{total} '
-                          f'{self.label} {elapsed:.1f} s')
-        self._line_open = done < total
-        if not self._line_open:
-            self.stream.write('\n')
-        self.stream.flush()
-
-    def close(self) -> None:
-        """End the line if the bar was drawn and not finished."""
-        if self._line_open:
-            self.stream.write('\n')
-            self.stream.flush()
-            self._line_open = False

@@ -60,26 +60,6 @@ def sleeve_force_gain(params: SynchroParams) -> float:
     return params.linkage.ratio * params.linkage.efficiency
 
 
-def cone_radius_sum_m(params: SynchroParams) -> float:
-    """Return the summed mean radius of the cones in series [m]."""
-    c = params.cone
-    return sum(c.mean_radius_m - k * c.radius_step_m for k in range(c.count))
-
-
-def closed_form_sync_time_s(params: SynchroParams, sleeve_force_n: float,
-                            delta_omega_rad_s: float, inertia_kgm2: float = None) -> float:
-    """Return t_s = J1 * dw0 * sin(alpha) / (mu_c * F_a * R_c) (physics.md s5) [s]."""
-    j = params.input.inertia_kgm2 if inertia_kgm2 is None else inertia_kgm2
-    sin_a = math.sin(math.radians(params.cone.half_angle_deg))
-    return j * abs(delta_omega_rad_s) * sin_a / (
-        params.cone.friction_coefficient * sleeve_force_n * cone_radius_sum_m(params))
-
-
-def closed_form_work_j(inertia_kgm2: float, delta_omega_rad_s: float) -> float:
-    """Return W = J1 * dw0^2 / 2, the cone friction work without drag [J]."""
-    return 0.5 * inertia_kgm2 * delta_omega_rad_s ** 2
-
-
 def spread(base: float, factors: Sequence[float]) -> List[float]:
     """Return ``base`` times each factor (study ranges relative to the preset)."""
     return [base * f for f in factors]

@@ -11,7 +11,7 @@ from typing import Any, List
 
 import numpy as np
 
-from synchro_ros.model import InitialState
+from synchro_ros.model import closed_forms, InitialState
 from synchro_ros.studies import common
 from synchro_ros.studies.batch_runs import run_many, RunSpec
 
@@ -52,7 +52,7 @@ def run(preset: str = 'passenger_car', quick: bool = False) -> common.StudyResul
         dw = spec.inputs['delta_omega0_rad_s']
         row = {'knob_force_n': spec.knob_force_n, 'sleeve_force_n': spec.knob_force_n * gain,
                'delta_omega0_rad_s': dw, 'status': rep['outcome'] if rep else 'no_report',
-               'closed_form_work_j': common.closed_form_work_j(j1, dw)}
+               'closed_form_work_j': closed_forms.friction_work_j(j1, dw)}
         for key in ('sync_time_s', 'cone_friction_work_j', 'specific_friction_work_j_mm2',
                     'ring_temperature_rise_k', 'mean_friction_power_w'):
             row[key] = common.report_value(rep, key)

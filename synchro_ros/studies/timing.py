@@ -11,7 +11,7 @@ from typing import Any, Dict, List, Tuple
 
 import numpy as np
 
-from synchro_ros.model import InitialState
+from synchro_ros.model import closed_forms, InitialState
 from synchro_ros.studies import common
 from synchro_ros.studies.batch_runs import run_many, RunSpec
 
@@ -72,7 +72,7 @@ def run(preset: str = 'passenger_car', quick: bool = False) -> common.StudyResul
         dws = common.report_value(rep, 'delta_omega_at_sync_start_rad_s')
         closed = None
         if dws is not None:
-            closed = common.closed_form_sync_time_s(spec.params, pt['sleeve_force_n'], dws)
+            closed = closed_forms.sync_time_s(spec.params, pt['sleeve_force_n'], dws)
         rows.append(dict(pt, panel=panel, variant=variant, knob_force_n=spec.knob_force_n,
                          status=rep['outcome'] if rep else 'no_report',
                          sync_time_s=common.report_value(rep, 'sync_time_s'),
@@ -96,9 +96,9 @@ def closed_form_line(result: common.StudyResult, panel: str) -> Tuple[np.ndarray
            'force': 'sleeve_force_n'}[panel]
     for x in xs:
         point[key] = x
-        ts.append(common.closed_form_sync_time_s(params, point['sleeve_force_n'],
-                                                 point['delta_omega0_rad_s'],
-                                                 point['inertia_kgm2']))
+        ts.append(closed_forms.sync_time_s(params, point['sleeve_force_n'],
+                                           point['delta_omega0_rad_s'],
+                                           point['inertia_kgm2']))
     return xs, np.array(ts)
 
 
