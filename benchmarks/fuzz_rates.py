@@ -21,7 +21,8 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / 'test'))
 
-from fuzz_cases import DEFECTS, full_range_case, Outcome, run_case, typical_case  # noqa: E402
+from fuzz_cases import (DEFECTS, full_range_case, Outcome, run_case,  # noqa: E402, I100
+                        typical_case)
 from synchro_ros.errors import ConfigError  # noqa: E402
 from synchro_ros.io.config import load_preset  # noqa: E402
 from synchro_ros.model.derived import Derived  # noqa: E402

@@ -1,6 +1,8 @@
 """
-Seeded property fuzz of the model: random shifts over the typical ranges of real cars
-and trucks (or over the parameters' full ranges) and the invariants each must keep.
+Seeded property fuzz of the model: random shifts and the invariants each must keep.
+
+Random shifts over the typical ranges of real cars and trucks, or over the
+parameters' full ranges.
 
 ``typical_case(rng)`` draws one car or truck shift inside the ranges of the physics
 brief (docs/model.md "Invariants"); ``full_range_case(rng)`` starts from one and
@@ -154,10 +156,10 @@ def run_case(case: Case) -> Outcome:
         return Outcome(frozenset(), rejected=str(err))
     except Exception as err:   # noqa: B902 - a traceback is the defect we count
         return Outcome(frozenset({'exception'}), detail=f'{type(err).__name__}: {err}')
-    return _judge(res, p.sleeve.travel_m)
+    return judge(res, p.sleeve.travel_m)
 
 
-def _judge(res: Any, travel_m: float) -> Outcome:
+def judge(res: Any, travel_m: float) -> Outcome:
     found, detail = set(), []
     if res.status != 'running':
         found.add('failed')

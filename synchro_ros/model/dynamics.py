@@ -236,12 +236,15 @@ def _detent(y, dy, P, M, F, A):
         dy[E_FRIC] += force * v
         F[Force.DETENT_FRICTION_N] = abs(force)
     else:
+        # A V notch: behind its seat (side -1) the rear flank pushes the sleeve forward.
+        side = 1.0 if y[X_SL] >= y[X_SD] else -1.0
         radial = P[Par.NK] * (P[Par.Y0] + y[Y_SD])
-        gamma_eff = P[Par.ATAN_GAMMA] + P[Par.ATAN_MU_DETENT] * math.tanh(v / SMOOTH_SPEED_M_S)
-        force = radial * math.tan(gamma_eff)
-        dy[Y_SD] = v * P[Par.TAN_GAMMA]
-        dy[E_FRIC] += (force - radial * P[Par.TAN_GAMMA]) * v
-        F[Force.DETENT_FRICTION_N] = abs(force - radial * P[Par.TAN_GAMMA])
+        gamma_eff = P[Par.ATAN_GAMMA] + side * P[Par.ATAN_MU_DETENT] * math.tanh(
+            v / SMOOTH_SPEED_M_S)
+        force = side * radial * math.tan(gamma_eff)
+        dy[Y_SD] = side * v * P[Par.TAN_GAMMA]
+        dy[E_FRIC] += (force - side * radial * P[Par.TAN_GAMMA]) * v
+        F[Force.DETENT_FRICTION_N] = abs(force - side * radial * P[Par.TAN_GAMMA])
     F[Force.DETENT_AXIAL_N] = force
     F[Force.DETENT_SPRING_N] = radial
     F[Force.STRUT_RING_NORMAL_N] = max(force, 0.0)
@@ -260,8 +263,8 @@ def _presync(y, dy, P, MU, M, F, A):
         return
     # Ring turning towards its index position: strut friction on its lugs.
     wg, wr, wo = y[W_G], y[W_SR], y[W_O]
-    # The lugs slide on the struts in the direction the cone drags the ring.
-    t_lug = P[Par.MU_DETENT] * f_ax * P[Par.R_RING] * M[Mode.RING_SLIP_SIGN]
+    # The strut friction on the lugs opposes the ring's turning relative to the hub.
+    t_lug = P[Par.MU_DETENT] * f_ax * P[Par.R_RING] * signum(wr - wo)
     F[Force.STRUT_LUG_FRICTION_N] = abs(t_lug) / P[Par.R_RING]
     dy[E_FRIC] += t_lug * (wr - wo)
     dy[PHI_SR] = wr - wo
@@ -292,24 +295,40 @@ def _synchronization(y, dy, P, MU, M, F, A):
     F[Force.STRUT_RING_NORMAL_N] = min(fs, P[Par.RESIDUAL])
     lug = max(abs(F[Force.CONE_TORQUE_NM]) - A[Aux.INDEX_T], 0.0)
     F[Force.HUB_LUG_NORMAL_N] = lug / P[Par.R_RING]
+    if M[Mode.STUCK] != 0.0:
+        # Locked cone: would the sleeve start to turn the ring back?  The ``locked``
+        # guard reads the net force on the sleeve at rest under the unblocking law
+        # (at rest its regularised chamfer friction is zero).
+        f_ch, f_net = _unblock_force(P, M, A, 0.0, P[Par.R_RING] / P[Par.TAN_RING])
+        A[Aux.CHAMFER] = f_net - f_ch
+
+
+@kernel(inline=True)
+def _unblock_force(P, M, A, v, a_arm):
+    """Return (chamfer force, net sleeve force) of the sleeve turning the ring back."""
+    sig, b_kin = M[Mode.INDEX_SIGN], P[Par.TAN_RING] / P[Par.R_RING]
+    j_g, j_o, m_s = P[Par.J1] + P[Par.JR], P[Par.JO], P[Par.M_SLEEVE]
+    t_g, t_o = A[Aux.DRAG_G], A[Aux.DRAG_O] - A[Aux.DRIVE_T]
+    f_net = A[Aux.FS] - P[Par.C_SLEEVE] * v - P[Par.RESIDUAL] * math.tanh(v / SMOOTH_SPEED_M_S)
+    f_ch = (sig * (t_g / j_g - t_o / j_o) + b_kin * f_net / m_s) / (
+        a_arm * (1.0 / j_g + 1.0 / j_o) + b_kin / m_s)
+    return f_ch, f_net
 
 
 @kernel(inline=True)
 def _ring_unblocking(y, dy, P, M, F, A):
     """Sleeve turns the ring (stuck on the gear) back: one degree of freedom."""
     v, sig = y[V_SL], M[Mode.INDEX_SIGN]
-    a_arm = P[Par.R_RING] * P[Par.COT_RING]
-    b_kin = P[Par.TAN_RING] / P[Par.R_RING]
-    j_g = P[Par.J1] + P[Par.JR]
-    j_o = P[Par.JO]
-    m_s = P[Par.M_SLEEVE]
+    # The chamfer friction opposes the sliding: cot(delta + phi_i) forwards,
+    # cot(delta - phi_i) when the ring drives the sleeve back.
+    phi = math.atan(P[Par.MU_RING]) * math.tanh(v / SMOOTH_SPEED_M_S)
+    a_arm = P[Par.R_RING] / math.tan(math.atan(P[Par.TAN_RING]) + phi)
+    j_g, j_o = P[Par.J1] + P[Par.JR], P[Par.JO]
     t_g, t_o = A[Aux.DRAG_G], A[Aux.DRAG_O] - A[Aux.DRIVE_T]
     f_res = P[Par.RESIDUAL] * math.tanh(v / SMOOTH_SPEED_M_S)
-    f_net = A[Aux.FS] - P[Par.C_SLEEVE] * v - f_res
-    f_ch = (sig * (t_g / j_g - t_o / j_o) + b_kin * f_net / m_s) / (
-        a_arm * (1.0 / j_g + 1.0 / j_o) + b_kin / m_s)
+    f_ch, f_net = _unblock_force(P, M, A, v, a_arm)
     A[Aux.CHAMFER] = f_ch
-    _sleeve_moves(y, dy, P, F, A, (f_net - f_ch) / m_s)
+    _sleeve_moves(y, dy, P, F, A, (f_net - f_ch) / P[Par.M_SLEEVE])
     dy[W_G] = dy[W_SR] = (t_g - sig * f_ch * a_arm) / j_g
     dy[W_O] = (t_o + sig * f_ch * a_arm) / j_o
     dy[PHI_SR] = y[W_G] - y[W_O]

@@ -18,10 +18,12 @@ INACTIVE = -1.0
 GUARD_NAMES = ('shift_start', 'pull_back', 'ring_contact', 'neutral_reached',
                'detent_release', 'ring_index', 'ring_grip', 'slip_zero', 'unstick',
                'ring_chamfer', 'locked', 'unblocked', 'sleeve_released', 'ring_aligned',
-               'chamfer_separation', 'dog_plane', 'contact', 'chamfers_passed', 'end_stop')
+               'chamfer_separation', 'dog_plane', 'contact', 'chamfers_passed', 'end_stop',
+               'ring_reblock', 'return_stop', 'disengage')
 (SHIFT_START, PULL_BACK, RING_CONTACT, NEUTRAL_REACHED, DETENT_RELEASE, RING_INDEX, RING_GRIP,
  SLIP_ZERO, UNSTICK, RING_CHAMFER, LOCKED, UNBLOCKED, SLEEVE_RELEASED, RING_ALIGNED,
- CHAMFER_SEPARATION, DOG_PLANE, CONTACT, CHAMFERS_PASSED, END_STOP) = range(len(GUARD_NAMES))
+ CHAMFER_SEPARATION, DOG_PLANE, CONTACT, CHAMFERS_PASSED, END_STOP, RING_REBLOCK,
+ RETURN_STOP, DISENGAGE) = range(len(GUARD_NAMES))
 
 
 @kernel(inline=True)
@@ -38,7 +40,7 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
     if gid == RING_CONTACT:
         return INACTIVE if returning else y[X_SL] - P[Par.GAP]
     if gid == NEUTRAL_REACHED:
-        return -y[X_SL] if returning else INACTIVE
+        return -y[X_SL]   # the neutral stop, in every phase that watches it
     if gid == DETENT_RELEASE:
         return INACTIVE if M[Mode.RELEASED] != 0.0 else y[X_SL] - y[X_SD] - P[Par.RAMP_TRAVEL]
     if gid == RING_INDEX:
@@ -58,7 +60,7 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
             return INACTIVE   # resting on (or leaving) the chamfers: no new impact
         return y[X_SL] - P[Par.X_RING_CHAMFER]
     if gid == LOCKED:
-        return 1.0 if stuck else INACTIVE
+        return A[Aux.CHAMFER] if stuck else INACTIVE   # net sleeve force at rest
     if gid == UNBLOCKED:
         return INACTIVE if stuck else A[Aux.INDEX_T] - abs(F[Force.CONE_TORQUE_NM]) - 1e-9
     if gid == SLEEVE_RELEASED:
@@ -75,4 +77,11 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
                            y[X_SL] - P[Par.X_GEAR_CHAMFER], mesh_arc(y, P, M))[0]
     if gid == CHAMFERS_PASSED:
         return y[X_SL] - P[Par.X_GEAR_CHAMFER] - P[Par.DOG_PASS]
+    if gid == RING_REBLOCK:
+        return M[Mode.INDEX_SIGN] * y[PHI_SR] - P[Par.INDEX_PLAY]
+    if gid == DISENGAGE:
+        # The driver pulls and the linkage passes it on (a linkage rebound alone does not).
+        return min(-A[Aux.DRIVE], -A[Aux.FS]) - P[Par.HOLD]
+    if gid == RETURN_STOP:
+        return y[X_SL] - P[Par.TRAVEL] if returning else INACTIVE
     return y[X_SL] - P[Par.TRAVEL]   # END_STOP

@@ -34,13 +34,13 @@ LEDGERS: Dict[str, int] = {
 
 _P = Phase
 # Transitions of the automaton (``transitions.EVENTS``); any shifting phase may also
-# go back to first_free_fly (pull-back) or on to clash.
+# go back to first_free_fly (pull-back), to neutral (the neutral stop) or on to clash.
 ALLOWED: Dict[Phase, FrozenSet[Phase]] = {
     _P.NEUTRAL: frozenset({_P.FIRST_FREE_FLY}),
     _P.FIRST_FREE_FLY: frozenset({_P.PRESYNC, _P.NEUTRAL}),
     _P.PRESYNC: frozenset({_P.SYNCHRONIZATION, _P.SECOND_FREE_FLY}),
     _P.SYNCHRONIZATION: frozenset({_P.RING_UNBLOCKING, _P.PRESYNC}),
-    _P.RING_UNBLOCKING: frozenset({_P.SECOND_FREE_FLY}),
+    _P.RING_UNBLOCKING: frozenset({_P.SECOND_FREE_FLY, _P.SYNCHRONIZATION}),
     _P.SECOND_FREE_FLY: frozenset({_P.SECOND_BUMP_START}),
     _P.SECOND_BUMP_START: frozenset({_P.GEAR_TURNING, _P.LAST_FREE_FLY}),
     _P.GEAR_TURNING: frozenset({_P.LAST_FREE_FLY}),
@@ -48,7 +48,7 @@ ALLOWED: Dict[Phase, FrozenSet[Phase]] = {
     _P.ENGAGED: frozenset({_P.FIRST_FREE_FLY}),
     _P.CLASH: frozenset({_P.FIRST_FREE_FLY}),
 }
-_ANY_SHIFTING = frozenset({_P.FIRST_FREE_FLY, _P.CLASH})
+_ANY_SHIFTING = frozenset({_P.FIRST_FREE_FLY, _P.CLASH, _P.NEUTRAL})
 
 
 @dataclass(frozen=True)

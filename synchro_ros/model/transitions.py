@@ -232,6 +232,27 @@ class Transitions:
         self._release_ring_deflection()
         h.enter(Phase.SECOND_FREE_FLY, 'sleeve past the ring teeth')
 
+    def _h_chamfer_open(self) -> None:
+        """Go on freely: the ring turned off the sleeve chamfers by itself."""
+        self._h_ring_aligned()
+
+    def _h_ring_reblock(self) -> None:
+        """Block the sleeve again: the ring turned back to its index position."""
+        h = self.host
+        self._stop_sleeve()
+        self._ring_to_hub(h.index_sign * self.d.index_play_rad)
+        h.enter(Phase.SYNCHRONIZATION, 'ring back at its index position: blocked again')
+
+    def _h_return_stop(self) -> None:
+        """Stop a returning sleeve pushed forward again at its end stop."""
+        h = self.host
+        h.returning = False
+        slip = h.y[W_G] - h.y[W_O]
+        if abs(slip) > self.p.gear.clash_speed_threshold_rad_s:
+            self._clash(f'end stop reached at slip {slip:.3g} rad/s')
+            return
+        self._h_end_stop()
+
     def _h_dog_plane(self) -> None:
         h = self.host
         y = h.y
@@ -277,11 +298,13 @@ Handler = Callable[[Transitions], None]
 T = Transitions
 _SLIP = (('slip_zero', G.SLIP_ZERO, T._h_slip_zero), ('unstick', G.UNSTICK, T._h_unstick))
 _PULL = (('pull_back', G.PULL_BACK, T._h_pull_back),)
+_STOP = (('neutral_reached', G.NEUTRAL_REACHED, T._h_neutral_reached),)
 
 EVENTS: Dict[Phase, Tuple[Tuple[str, int, Handler], ...]] = {
     Phase.NEUTRAL: (('shift_start', G.SHIFT_START, T._h_shift_start),),
     Phase.FIRST_FREE_FLY: (('ring_contact', G.RING_CONTACT, T._h_ring_contact),
                            ('neutral_reached', G.NEUTRAL_REACHED, T._h_neutral_reached),
+                           ('return_stop', G.RETURN_STOP, T._h_return_stop),
                            ) + _PULL,
     Phase.PRESYNC: (('detent_release', G.DETENT_RELEASE, T._h_detent_release),
                     ('ring_index', G.RING_INDEX, T._h_ring_index),
@@ -292,17 +315,19 @@ EVENTS: Dict[Phase, Tuple[Tuple[str, int, Handler], ...]] = {
                             ('sleeve_released', G.SLEEVE_RELEASED, T._h_sleeve_released),
                             ) + _SLIP,
     Phase.RING_UNBLOCKING: (('ring_aligned', G.RING_ALIGNED, T._h_ring_aligned),
-                            ('chamfer_separation', G.CHAMFER_SEPARATION, T._h_pull_back),
+                            ('chamfer_separation', G.CHAMFER_SEPARATION, T._h_chamfer_open),
+                            ('ring_reblock', G.RING_REBLOCK, T._h_ring_reblock),
                             ) + _PULL,
-    Phase.SECOND_FREE_FLY: (('dog_plane', G.DOG_PLANE, T._h_dog_plane),) + _SLIP + _PULL,
+    Phase.SECOND_FREE_FLY: (('dog_plane', G.DOG_PLANE, T._h_dog_plane),) + _SLIP + _PULL
+    + _STOP,
     Phase.SECOND_BUMP_START: (('contact', G.CONTACT, T._h_contact),
                               ('chamfers_passed', G.CHAMFERS_PASSED, T._h_chamfers_passed),
-                              ) + _SLIP + _PULL,
+                              ) + _SLIP + _PULL + _STOP,
     Phase.GEAR_TURNING: (('chamfers_passed', G.CHAMFERS_PASSED, T._h_chamfers_passed),
-                         ) + _SLIP + _PULL,
-    Phase.LAST_FREE_FLY: (('end_stop', G.END_STOP, T._h_end_stop),) + _SLIP + _PULL,
-    Phase.ENGAGED: (('disengage', G.PULL_BACK, T._h_pull_back),),
-    Phase.CLASH: (('disengage', G.PULL_BACK, T._h_pull_back),),
+                         ) + _SLIP + _PULL + _STOP,
+    Phase.LAST_FREE_FLY: (('end_stop', G.END_STOP, T._h_end_stop),) + _SLIP + _PULL + _STOP,
+    Phase.ENGAGED: (('disengage', G.DISENGAGE, T._h_pull_back),),
+    Phase.CLASH: (('disengage', G.DISENGAGE, T._h_pull_back),),
 }
 
 # The guards each phase watches, for the compiled stepper (rows padded with -1).
