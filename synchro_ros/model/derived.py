@@ -5,6 +5,8 @@ from typing import Any
 
 from synchro_ros.errors import ConfigError
 
+MIN_RING_STIFFNESS_N_PER_M = 1e6
+
 
 class Derived:
     """
@@ -104,6 +106,11 @@ def check_consistency(p: Any) -> None:
     """
     d = Derived(p)
     c, s = p.cone, p.sleeve
+    k_ring = p.ring.axial_stiffness_n_per_m
+    if 0.0 < k_ring < MIN_RING_STIFFNESS_N_PER_M:
+        raise ConfigError(f'model.ring.axial_stiffness_n_per_m = {k_ring:g} N/m must be 0 '
+                          f'(rigid) or >= {MIN_RING_STIFFNESS_N_PER_M:g} N/m: a softer ring '
+                          'would deflect by millimetres under the sleeve force')
     if d.cone_radius_sum_m <= 0.0 or c.mean_radius_m - (c.count - 1) * c.radius_step_m <= 0.0:
         raise ConfigError(f'model.cone.radius_step_m = {c.radius_step_m} m leaves no radius '
                           f'for {c.count} cones of mean radius {c.mean_radius_m} m')

@@ -51,7 +51,7 @@ def rhs(y, dy, P, MU, M, C, F, A):
     """Evaluate the right-hand side of the current phase at ``y``."""
     dy[:] = 0.0
     F[:N_FORCES] = 0.0   # a constant length: compiled to a fixed fill
-    _common(y, dy, P, C, F, A)
+    _common(y, dy, P, M, C, F, A)
     phase = int(M[Mode.PHASE])
     if phase == Phase.NEUTRAL:
         _free_gear(y, dy, P, MU, M, F, A)
@@ -78,7 +78,7 @@ def rhs(y, dy, P, MU, M, C, F, A):
 
 # -------------------------------------------------------------------- shared parts
 @kernel(inline=True)
-def _common(y, dy, P, C, F, A):
+def _common(y, dy, P, M, C, F, A):
     wg, wo = y[W_G], y[W_O]
     A[Aux.DRAG_G] = -P[Par.C1] * wg - P[Par.T1] * math.tanh(wg / SMOOTH_OMEGA_RAD_S)
     A[Aux.DRAG_O] = -P[Par.C5] * wo - P[Par.T5] * math.tanh(wo / SMOOTH_OMEGA_RAD_S)
@@ -106,7 +106,11 @@ def _common(y, dy, P, C, F, A):
     elif elastic_linkage(P):
         fa = P[Par.GAIN] * knob
         A[Aux.DRIVE] = fa
-        fs = P[Par.LK_K] * (y[X_FK] - y[X_SL]) + P[Par.LK_C] * (y[V_FK] - y[V_SL])
+        k_l, x_sl = P[Par.LK_K], y[X_SL]
+        if P[Par.K_RING] > 0.0 and int(M[Mode.PHASE]) == Phase.SYNCHRONIZATION:
+            # Blocked on a compliant ring: linkage and ring springs in series.
+            k_l, x_sl = k_l * P[Par.K_RING] / (k_l + P[Par.K_RING]), M[Mode.BLOCK_POS]
+        fs = k_l * (y[X_FK] - x_sl) + P[Par.LK_C] * (y[V_FK] - y[V_SL])
         dy[X_FK] = y[V_FK]
         dy[V_FK] = (fa - fs) / P[Par.LK_M]
         dy[E_IN] = fa * y[V_FK]

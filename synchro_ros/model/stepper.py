@@ -14,12 +14,12 @@ at the start, since they are known to be <= 0 there under the same command.
 
 import math
 
-from synchro_ros.model.dynamics import in_dog_contact, rhs
+from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, rhs
 from synchro_ros.model.guards import guard
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par, Peak
 from synchro_ros.model.phases import Phase
-from synchro_ros.model.state import E_IN, Force, N_STATE, T_RING, X_SL
+from synchro_ros.model.state import E_IN, Force, N_STATE, T_RING, X_FK, X_SL
 
 REACHED, INSTANT, CROSSED, NONFINITE, BAD_COMMAND = 0, 1, 2, 3, 4   # why a kernel stopped
 # Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
@@ -132,10 +132,19 @@ def _after_substep(y, P, M, F, A, PK):
         PK[Peak.TEMP_MAX_K] = max(PK[Peak.TEMP_MAX_K], y[T_RING])
     k = P[Par.K_RING]
     if phase == Phase.SYNCHRONIZATION and k > 0.0:
-        # Quasi-static ring deflection moves the blocked sleeve; book its work.
-        new = max(A[Aux.FS], 0.0) / k
+        # Quasi-static ring deflection moves the blocked sleeve.  The spring that drives
+        # it (elastic linkage or servo) is in series with the ring: solve the pair (the
+        # update F/k_ring was a fixed-point iteration that diverged for k_ring < k_drive).
         old = M[Mode.RING_DEFL]
-        y[E_IN] += 0.5 * k * (new + old) * (new - old)
+        if elastic_linkage(P):
+            # Its damper force meets the blocked sleeve (``dynamics``); the linkage
+            # spring's energy pays for the ring's.
+            k_s = P[Par.LK_K]
+            new = max(k_s * (y[X_FK] - M[Mode.BLOCK_POS]), 0.0) / (k + k_s)
+        else:
+            k_s = P[Par.SERVO_K] if P[Par.VELOCITY_MODE] != 0.0 else 0.0
+            new = max(A[Aux.FS] + k_s * old, 0.0) / (k + k_s)
+            y[E_IN] += 0.5 * k * (new + old) * (new - old)
         M[Mode.RING_DEFL] = new
         y[X_SL] = M[Mode.BLOCK_POS] + new
         return True
