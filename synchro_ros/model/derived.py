@@ -1,11 +1,13 @@
 """Quantities derived once from the parameters, and the rules that tie groups together."""
 
 import math
-from typing import Any
+from typing import Any, Dict
 
 from synchro_ros.errors import ConfigError
 
 MIN_RING_STIFFNESS_N_PER_M = 1e6
+MIN_STEP_S = 1e-6            # smallest step cap; stiffer parameters are refused
+SMOOTH_OMEGA_RAD_S = 0.05    # regularisation of rotational Coulomb drag (as ``dynamics``)
 
 
 class Derived:
@@ -65,6 +67,10 @@ class Derived:
         self.force_gain = lk.ratio * lk.efficiency
         self.unblock_end_m = s.ring_chamfer_position_m + self.unblock_travel_m
         self.mu0 = c.friction_coefficient
+        table = self.mu_table
+        self.mu_slope_max_s_per_rad = max([c.friction_slope_s_per_rad] + [
+            abs(m1 - m0) / (s1 - s0) for (s0, m0), (s1, m1) in zip(table, table[1:])
+            if s1 > s0])
         mu_design = min((m for _, m in self.mu_table), default=self.mu0)
         self.blocking_margin = mu_design * self.cone_capacity_m / (
             ch.ring_radius_m * self.cot_ring)
@@ -75,27 +81,55 @@ class Derived:
         """
         Return the largest substeps (smooth phases, dog contact) [s].
 
-        The parameters' ``numerics`` steps, capped at 2/|lambda| of the stiffest linear
-        mode (RK4 is stable below about 2.8), so a stiff linkage, servo or driveline
-        cannot make the explicit step diverge.
-        """
-        smooth = min(self.p.numerics.max_step_s, 2.0 / self._fastest_rate(velocity_mode))
-        return smooth, min(self.p.numerics.contact_step_s, smooth)
+        The parameters' ``numerics`` steps, capped at 2/|lambda| of the stiffest term
+        (RK4 is stable below about 2.8): elastic linkage, velocity servo, driveline,
+        detent ramp, the viscous and Coulomb drags, the oil film and, in contact, the
+        tooth contact stiffness and damping.  The slip slope of mu is capped by the
+        kernel from the cone force at each substep (``stepper``).
 
-    def _fastest_rate(self, velocity_mode: bool) -> float:
-        """Return the largest eigenvalue magnitude of the smooth linear modes [1/s]."""
-        p, modes = self.p, []
+        :raises ConfigError: when a term needs steps below ``MIN_STEP_S``
+        """
+        rates = self._rates(velocity_mode)
+        m_s, g = self.sleeve_mass_kg, self.p.gear
+        rates['model.gear.contact_*'] = max((g.contact_stiffness_n_per_m / m_s) ** 0.5,
+                                            g.contact_damping_ns_per_m / m_s)
+        name, rate = max(rates.items(), key=lambda kv: kv[1])
+        if 2.0 / rate < MIN_STEP_S:
+            raise ConfigError(f'{name} needs integration steps of {2.0 / rate:.3g} s, below '
+                              f'the {MIN_STEP_S:g} s minimum: too stiff to integrate')
+        contact = rates.pop('model.gear.contact_*')
+        smooth = min(self.p.numerics.max_step_s, 2.0 / max(rates.values()))
+        return smooth, min(self.p.numerics.contact_step_s, smooth, 2.0 / contact)
+
+    def _rates(self, velocity_mode: bool) -> Dict[str, float]:
+        """Return the eigenvalue magnitude of each stiff linear term [1/s], by its keys."""
+        p = self.p
         lk, act, dl = p.linkage, p.actuation, p.driveline
         m_s = self.sleeve_mass_kg
+        j1, jr = p.input.inertia_kgm2, p.ring.inertia_kgm2
+        j_hub = p.output.inertia_kgm2 + jr
+        modes = {}
         if velocity_mode:
-            modes.append((act.servo_stiffness_n_per_m / m_s, act.servo_damping_ns_per_m / m_s))
+            modes['model.actuation.servo_*'] = (act.servo_stiffness_n_per_m / m_s,
+                                                act.servo_damping_ns_per_m / m_s)
         elif self.elastic_linkage:
             m_r = 1.0 / (1.0 / m_s + 1.0 / lk.mass_kg)
-            modes.append((lk.stiffness_n_per_m / m_r, lk.damping_ns_per_m / m_r))
-        j_inv = 1.0 / (p.output.inertia_kgm2 + p.ring.inertia_kgm2) + 1.0 / dl.inertia_kgm2
-        modes.append((dl.stiffness_nm_per_rad * j_inv, dl.damping_nms_per_rad * j_inv))
-        modes.append((self.detent_nk * self.tan_gamma * self.tan_ramp_fwd / m_s, 0.0))
-        return max(max(k ** 0.5, c) for k, c in modes)
+            modes['model.linkage.stiffness/damping'] = (lk.stiffness_n_per_m / m_r,
+                                                        lk.damping_ns_per_m / m_r)
+        j_inv = 1.0 / j_hub + 1.0 / dl.inertia_kgm2
+        modes['model.driveline.stiffness/damping'] = (dl.stiffness_nm_per_rad * j_inv,
+                                                      dl.damping_nms_per_rad * j_inv)
+        modes['model.detent.spring_stiffness_n_per_m'] = (
+            self.detent_nk * self.tan_gamma * self.tan_ramp_fwd / m_s, 0.0)
+        rates = {k: max(a ** 0.5, c) for k, (a, c) in modes.items()}
+        w_s = SMOOTH_OMEGA_RAD_S
+        rates['model.input.drag_*'] = (p.input.drag_viscous_nms
+                                       + p.input.drag_coulomb_nm / w_s) / j1
+        rates['model.output.drag_*'] = (p.output.drag_viscous_nms
+                                        + p.output.drag_coulomb_nm / w_s) / j_hub
+        rates['model.cone.oil_film_drag_nms'] = p.cone.oil_film_drag_nms * (1.0 / j1 + 1.0 / jr)
+        rates['model.sleeve.drag_viscous_ns_per_m'] = p.sleeve.drag_viscous_ns_per_m / m_s
+        return rates
 
 
 def check_consistency(p: Any) -> None:
@@ -104,6 +138,7 @@ def check_consistency(p: Any) -> None:
 
     :raises ConfigError: naming the keys and values involved
     """
+    _check_self_locking(p)
     d = Derived(p)
     c, s = p.cone, p.sleeve
     k_ring = p.ring.axial_stiffness_n_per_m
@@ -140,6 +175,24 @@ def check_consistency(p: Any) -> None:
     if d.land_half_width_m >= d.tooth_half_width_m:
         raise ConfigError(f'model.gear.tip_land_deg = {p.gear.tip_land_deg} deg is wider than a '
                           'dog tooth')
+
+
+def _check_self_locking(p: Any) -> None:
+    """Refuse ramps and chamfers whose angle plus friction angle reach 90 deg."""
+    ch, d = p.chamfer, p.detent
+    pairs = (('model.detent.ramp_angle_deg', d.ramp_angle_deg, 'model.detent.friction_coefficient',
+              d.friction_coefficient),
+             ('model.chamfer.ring_pointing_angle_deg / 2', ch.ring_pointing_angle_deg / 2.0,
+              'model.chamfer.ring_friction_coefficient', ch.ring_friction_coefficient),
+             ('model.chamfer.gear_pointing_angle_deg / 2', ch.gear_pointing_angle_deg / 2.0,
+              'model.chamfer.gear_friction_coefficient', ch.gear_friction_coefficient))
+    for angle_key, angle, mu_key, mu in pairs:
+        total = angle + math.degrees(math.atan(mu))
+        if total >= 90.0:
+            raise ConfigError(f'{angle_key} = {angle:g} deg with {mu_key} = {mu:g} '
+                              f'(friction angle {math.degrees(math.atan(mu)):.3g} deg) is '
+                              f'self-locking: angle + friction angle = {total:.3g} deg, '
+                              'must stay below 90 deg')
 
 
 def _require_order(lo_name: str, lo: float, hi_name: str, hi: float) -> None:

@@ -15,6 +15,7 @@ stored energy (``Synchronizer.energy_j``) shares with the equations of motion.
 import math
 
 from synchro_ros.model.contact import dog_force
+from synchro_ros.model.derived import SMOOTH_OMEGA_RAD_S
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Cmd, Mode, N_FORCES, Par, RingMode
 from synchro_ros.model.phases import Phase
@@ -24,7 +25,6 @@ from synchro_ros.model.state import (E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IN, Force
                                      W_G, W_O, W_SR, X_FK, X_REF, X_SD, X_SL, X_SR, Y_SD)
 
 SMOOTH_SPEED_M_S = 0.02      # regularisation of axial Coulomb friction signs
-SMOOTH_OMEGA_RAD_S = 0.05    # regularisation of rotational Coulomb drag signs
 
 
 @kernel(inline=True)

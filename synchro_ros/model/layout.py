@@ -68,6 +68,7 @@ class Par(Slots):
     FILM = auto()
     MU0 = auto()
     MU_SLOPE = auto()
+    MU_SLOPE_MAX = auto()
     MU_STATIC = auto()
     CAP = auto()
     BOOST_TAN = auto()
@@ -202,6 +203,7 @@ _PACK: Dict[Par, Callable[[Any, Any], float]] = {
     Par.FILM: lambda p, d: p.cone.oil_film_drag_nms,
     Par.MU0: lambda p, d: d.mu0,
     Par.MU_SLOPE: lambda p, d: p.cone.friction_slope_s_per_rad,
+    Par.MU_SLOPE_MAX: lambda p, d: d.mu_slope_max_s_per_rad,
     Par.MU_STATIC: lambda p, d: p.cone.static_friction_coefficient,
     Par.CAP: lambda p, d: d.cone_capacity_m,
     Par.BOOST_TAN: lambda p, d: d.boost_tan,

@@ -104,7 +104,8 @@ class ConeParams(_Group):
     half_angle_deg: float = _p(6.5, 'deg', 3.0, 15.0, 'cone half angle alpha')
     width_m: float = _p(0.008, 'm', 0.001, 0.05, 'cone face width b (for specific work)')
     friction_coefficient: float = _p(0.10, '-', 0.01, 0.5, 'mu_c (mu0 when slip-dependent)')
-    friction_slope_s_per_rad: float = _p(0.0, 's/rad', 0.0, 0.1, 'mu1 in mu = mu0 + mu1*abs(dw)')
+    friction_slope_s_per_rad: float = _p(0.0, 's/rad', 0.0, 1e-3,
+                                         'mu1 in mu = mu0 + mu1*abs(dw) (+0.3 at 300 rad/s)')
     static_friction_coefficient: float = _p(0.12, '-', 0.01, 0.6, 'mu_cs for lock-up')
     friction_table_slip_rad_s: tuple = _p((), 'rad/s', 0.0, 1e4,
                                           'slip points of a mu table (empty = off)')

@@ -14,12 +14,13 @@ at the start, since they are known to be <= 0 there under the same command.
 
 import math
 
+from synchro_ros.model.derived import MIN_STEP_S
 from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, rhs
 from synchro_ros.model.guards import guard
 from synchro_ros.model.jit import kernel
-from synchro_ros.model.layout import Aux, Cmd, Mode, Par, Peak
+from synchro_ros.model.layout import Aux, Cmd, Mode, Par, Peak, RingMode
 from synchro_ros.model.phases import Phase
-from synchro_ros.model.state import E_IN, Force, N_STATE, T_RING, X_FK, X_SL
+from synchro_ros.model.state import E_IN, Force, N_STATE, T_RING, W_G, W_SR, X_FK, X_SL
 
 REACHED, INSTANT, CROSSED, NONFINITE, BAD_COMMAND = 0, 1, 2, 3, 4   # why a kernel stopped
 # Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
@@ -151,6 +152,29 @@ def _after_substep(y, P, M, F, A, PK):
     return False
 
 
+@kernel(inline=True)
+def dynamic_step(y, P, M, F):
+    """
+    Return the step cap of the state-dependent stiff terms [s] (never below MIN_STEP_S).
+
+    The slip slope of mu at the current cone force, and a free ring (far lighter than
+    the gear) closing its slip on the cone: the step resolves that closing time, so
+    its grip is located instead of chattering across zero slip.
+    """
+    cap = math.inf
+    ring_free = int(M[Mode.RING_MODE]) == RingMode.FREE
+    if P[Par.MU_SLOPE_MAX] != 0.0 and M[Mode.STUCK] == 0.0:
+        j_inv = 1.0 / P[Par.J1] + 1.0 / (P[Par.JR] if ring_free else P[Par.JHUB])
+        rate = P[Par.MU_SLOPE_MAX] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP] * j_inv
+        if rate > 0.0:
+            cap = 2.0 / rate
+    if ring_free and int(M[Mode.PHASE]) == Phase.PRESYNC:
+        torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
+        if torque > 0.0:
+            cap = min(cap, 0.5 * P[Par.JR] * abs(y[W_G] - y[W_SR]) / torque)
+    return max(cap, MIN_STEP_S)
+
+
 @kernel
 def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
     """
@@ -179,7 +203,7 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
         else:
             _copy(k1, S[_DY])
         contact = in_dog_contact(phase)
-        h = min(t_end - t, h_contact if contact else h_smooth)
+        h = min(t_end - t, h_contact if contact else h_smooth, dynamic_step(y, P, M, F))
         rk4(y, h, k1, P, MU, M, C, F, A, S, S[_Y1])
         hit, h = _first_crossing(y, h, guards, P, MU, M, C, F, A, S)
         if hit >= 0:

@@ -19,7 +19,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from synchro_ros.errors import ConfigError, ModelFault
-from synchro_ros.model import contact, layout as L, stepper
+from synchro_ros.model import budget, contact, layout as L, stepper
 from synchro_ros.model.derived import Derived
 from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, mesh_arc, \
     moving_sleeve_mass, rhs
@@ -250,14 +250,22 @@ class Synchronizer:
         self.events, self.report = [], None
         resume, cascade = -1.0, 0
         while True:
+            # At most budget.SAMPLE_CHUNK samples per kernel call, so the budget is checked.
             code, index, t, k, t_end, taken = stepper.advance_samples(
-                self.y, self.t, resume, dt_s, k, n, knob_force_n, sleeve_velocity_m_s,
-                self.h_smooth, self.h_contact, GUARD_TABLE, self.P, self.MU, self.M, self.C,
-                self.F, self.A, self.PK, self.S, *out)
+                self.y, self.t, resume, dt_s, k, min(n, k + budget.SAMPLE_CHUNK), knob_force_n,
+                sleeve_velocity_m_s, self.h_smooth, self.h_contact, GUARD_TABLE, self.P,
+                self.MU, self.M, self.C, self.F, self.A, self.PK, self.S, *out)
             self.t = t
             self.substeps += taken
             if code == stepper.REACHED:
-                return k
+                if k >= n or budget.over_budget(self):
+                    return k
+                resume = -1.0
+                continue
+            if budget.over_budget(self):
+                self.evaluate()
+                stepper.record(k + 1, self.t, self.y, self.M, self.F, *out)
+                return k + 1
             if code == stepper.BAD_COMMAND:
                 raise ConfigError(f'command at sample {k} = ({knob_force_n[k]!r}, '
                                   f'{sleeve_velocity_m_s[k]!r}) is not finite')
@@ -330,6 +338,8 @@ class Synchronizer:
                 self.MU, self.M, self.C, self.F, self.A, self.PK, self.S)
             self.t = t
             self.substeps += substeps
+            if budget.over_budget(self):
+                return False
             if code == stepper.REACHED:
                 return True
             cascade = cascade + 1 if code == stepper.INSTANT else 0

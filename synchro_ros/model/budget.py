@@ -1,0 +1,45 @@
+"""
+What bounds a run: its substep budget, and the checked stepping of the debug mode.
+
+A run that needs more than ``SUBSTEP_BUDGET_PER_S`` substeps per simulated second
+(plus ``SUBSTEP_BUDGET_START``) fails with a message instead of running on: stiff
+terms below the step caps of ``derived`` or chattering events.  In debug mode
+(``Synchronizer(debug=True)``) samples are stepped one ``advance`` at a time, so the
+invariant checker sees every substep.
+"""
+
+from typing import Any, List
+
+import numpy as np
+
+from synchro_ros.model import stepper
+
+SUBSTEP_BUDGET_PER_S = 2e6
+SUBSTEP_BUDGET_START = 1e4
+SAMPLE_CHUNK = 256   # samples per kernel call, so the budget is checked between them
+
+
+def over_budget(sync: Any) -> bool:
+    """Fail ``sync`` if it took more substeps than its budget; return True then."""
+    if sync.substeps <= SUBSTEP_BUDGET_START + SUBSTEP_BUDGET_PER_S * sync.t:
+        return False
+    sync._fail(f'substep budget exceeded: {sync.substeps} substeps for {sync.t:.6f} s '
+               f'simulated (more than {SUBSTEP_BUDGET_PER_S:g} per second) in phase '
+               f'{sync.phase.public_name}; stiff parameters or chattering events')
+    return True
+
+
+def samples_one_by_one(sync: Any, dt_s: float, knob: np.ndarray, velocity: np.ndarray,
+                       k: int, n: int, out: tuple, stop_at_events: bool) -> int:
+    """Do ``Synchronizer.advance_samples`` through ``advance`` (debug mode)."""
+    events: List[Any] = []
+    while k < n:
+        sync.advance(dt_s, float(knob[k]), float(velocity[k]))
+        events += sync.events
+        k += 1
+        stepper.record(k, sync.t, sync.y, sync.M, sync.W, *out)
+        if sync.status != 'running' or sync.report is not None or \
+                (stop_at_events and sync.events):
+            break
+    sync.events = events
+    return k
