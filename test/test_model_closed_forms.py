@@ -6,6 +6,7 @@ from model_helpers import closed_form_sync_time, ideal_params, run, run_until, \
     sync_constants
 import pytest
 from synchro_ros.model import Command, InitialState, Phase, Synchronizer
+from synchro_ros.model.derived import Derived
 
 PRESETS = ('passenger_car', 'heavy_truck')
 FORCES = {'passenger_car': 400.0, 'heavy_truck': 2500.0}
@@ -138,7 +139,12 @@ def test_design_blocking_margin_is_the_torque_ratio():
     delta = math.radians(ch.ring_pointing_angle_deg) / 2.0
     ref = c.friction_coefficient * k['radius_m'] / (ch.ring_radius_m * k['sin_alpha']) * \
         math.tan(delta + math.atan(ch.ring_friction_coefficient))
-    assert rep['blocking_margin'] == pytest.approx(ref, rel=1e-12)
+    d = Derived(p)
+    assert d.blocking_margin == pytest.approx(ref, rel=1e-12)
+    # The report's margin is the model's decision: the strut residual stays on the
+    # struts, only the rest of the 400 N loads the chamfers (issue 10 item 9).
+    assert rep['blocking_margin'] == pytest.approx(
+        ref * 400.0 / (400.0 - d.detent_residual_n), rel=1e-9)
 
 
 def test_friction_table_matches_the_law_it_tabulates():

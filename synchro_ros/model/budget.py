@@ -1,5 +1,5 @@
 """
-What bounds a run: its substep budget, and the checked stepping of the debug mode.
+What bounds and checks a run: its substep budget, and the debug mode's invariants.
 
 A run that needs more than ``SUBSTEP_BUDGET_PER_S`` substeps per simulated second
 (plus ``SUBSTEP_BUDGET_START``) fails with a message instead of running on: stiff
@@ -8,11 +8,14 @@ terms below the step caps of ``derived`` or chattering events.  In debug mode
 invariant checker sees every substep.
 """
 
-from typing import Any, List
+import os
+from typing import Any, List, Optional
 
 import numpy as np
 
 from synchro_ros.model import stepper
+from synchro_ros.model.dynamics import in_dog_contact
+from synchro_ros.model.invariants import Checker
 
 SUBSTEP_BUDGET_PER_S = 2e6
 SUBSTEP_BUDGET_START = 1e4
@@ -37,9 +40,39 @@ def samples_one_by_one(sync: Any, dt_s: float, knob: np.ndarray, velocity: np.nd
         sync.advance(dt_s, float(knob[k]), float(velocity[k]))
         events += sync.events
         k += 1
-        stepper.record(k, sync.t, sync.y, sync.M, sync.W, *out)
+        stepper.record(k, sync.t, sync.y, sync.M, sync.F, *out)
         if sync.status != 'running' or sync.report is not None or \
                 (stop_at_events and sync.events):
             break
     sync.events = events
     return k
+
+
+def debug_mode(debug: Optional[bool]) -> bool:
+    """Return the debug flag: ``debug``, else ``SYNCHRO_DEBUG_INVARIANTS`` set (not 0)."""
+    if debug is None:
+        return os.environ.get('SYNCHRO_DEBUG_INVARIANTS', '') not in ('', '0')
+    return bool(debug)
+
+
+def checker(sync: Any) -> Optional[Checker]:
+    """Return a raising invariant checker for ``sync`` in debug mode (else None)."""
+    if not sync.debug:
+        return None
+    chk = Checker(sync.p.sleeve.travel_m, raise_on=True)
+    chk.observe(sync.t, sync.y, sync.phase, sync.energy_j())
+    return chk
+
+
+def substep_end(sync: Any, t_end: float) -> float:
+    """Return where the next kernel call stops: ``t_end``, or one substep in debug mode."""
+    if sync.checker is None:
+        return t_end
+    h = sync.h_contact if in_dog_contact(int(sync.phase)) else sync.h_smooth
+    return min(t_end, sync.t + h)
+
+
+def observe(sync: Any) -> None:
+    """Check the invariants at the model's state (debug mode only)."""
+    if sync.checker is not None:
+        sync.checker.observe(sync.t, sync.y, sync.phase, sync.energy_j())

@@ -71,11 +71,22 @@ class Derived:
         self.mu_slope_max_s_per_rad = max([c.friction_slope_s_per_rad] + [
             abs(m1 - m0) / (s1 - s0) for (s0, m0), (s1, m1) in zip(table, table[1:])
             if s1 > s0])
-        mu_design = min((m for _, m in self.mu_table), default=self.mu0)
-        self.blocking_margin = mu_design * self.cone_capacity_m / (
+        self.mu_design = min((m for _, m in self.mu_table), default=self.mu0)
+        boost = 1.0 / (1.0 - self.mu_design * self.cone_capacity_m * self.boost_tan
+                       / ch.ring_radius_m)
+        # T_c / T_i as the model decides a clash: cone torque of the boosted sleeve force
+        # against the index torque of what the strut residual leaves on the chamfers.
+        self.blocking_margin = self.mu_design * boost * self.cone_capacity_m / (
             ch.ring_radius_m * self.cot_ring)
         self.ring_heat_capacity_j_per_k = r.mass_kg * p.thermal.specific_heat_j_per_kgk
         self.p = p
+
+    def blocking_margin_at(self, force_n: float) -> float:
+        """Return T_c / T_i at sleeve force ``force_n`` (strut residual and boost in)."""
+        on_chamfers = force_n - self.detent_residual_n
+        if on_chamfers <= 0.0:
+            return self.blocking_margin   # chamfers not loaded: the force-free limit
+        return self.blocking_margin * force_n / on_chamfers
 
     def steps_s(self, velocity_mode: bool = False) -> tuple:
         """

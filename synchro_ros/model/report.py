@@ -80,7 +80,7 @@ class ShiftTracker:
             sync.delta_omega_sync_start, m[Peak.SLEEVE_N], m[Peak.KNOB_N], m[Peak.BUMP_N],
             self.sync_totals, y[IMP_SL] - y0[IMP_SL], y[IMP_KNOB] - y0[IMP_KNOB],
             y[E_CONE] - y0[E_CONE], d.cone_area_mm2, m[Peak.POWER_W],
-            m[Peak.TEMP_MAX_K] - y0[T_RING], d.blocking_margin,
+            m[Peak.TEMP_MAX_K] - y0[T_RING], d.blocking_margin_at(m[Peak.SLEEVE_N]),
             abs(residual) / scale if scale > 0 else 0.0, y[W_G] - y[W_O]))
 
 
@@ -112,6 +112,8 @@ def assemble(f: ShiftFigures) -> Dict[str, Any]:
     """Return the shift report (keys of interfaces.md, then ``phase_start_s.*``)."""
     starts = f.phase_start_s
     t_sync = _duration(starts, 'synchronization', 'ring_unblocking')
+    if t_sync is None and f.outcome == 'engaged' and 'synchronization' not in starts:
+        t_sync = 0.0   # the sleeve passed the ring unblocked: no synchronization needed
     sync_work, sync_force = None, None
     if f.sync_totals is not None and t_sync:
         sync_work, sync_force = f.sync_totals[0], f.sync_totals[1] / t_sync

@@ -104,6 +104,7 @@ class StepResult:
     status: str = 'running'
     message: str = ''
     substeps: int = 0
+    reports: List[dict] = field(default_factory=list)   # every report of the step
 
     def value(self, name: str) -> float:
         """Return one state variable by its name in ``STATE_NAMES``."""

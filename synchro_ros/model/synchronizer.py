@@ -19,17 +19,16 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from synchro_ros.errors import ConfigError, ModelFault
-from synchro_ros.model import budget, contact, layout as L, stepper
+from synchro_ros.model import budget, energy, layout as L, stepper
 from synchro_ros.model.derived import Derived
-from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, mesh_arc, \
-    moving_sleeve_mass, rhs
+from synchro_ros.model.dynamics import mesh_arc, rhs
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par
 from synchro_ros.model.params import SynchroParams
 from synchro_ros.model.phases import Phase
 from synchro_ros.model.report import ShiftTracker
 from synchro_ros.model.state import (Command, FORCE_NAMES, InitialState, N_STATE, PhaseEvent,
-                                     PHI_SR, StepResult, T_RING, TH_D, TH_G, TH_O, V_FK, V_SL,
-                                     W_D, W_G, W_O, W_SR, X_FK, X_SL, Y_SD)
+                                     PHI_SR, StepResult, T_RING, TH_G, TH_O, W_D, W_G, W_O,
+                                     W_SR)
 from synchro_ros.model.transitions import classify_mesh, EVENTS, GUARD_TABLE, Transitions
 
 MAX_CASCADE = 16
@@ -74,8 +73,9 @@ class Synchronizer:
 
     def __init__(self, params: SynchroParams = None, initial: InitialState = None,
                  mesh_angle_rad: Optional[float] = None, seed: int = 0,
-                 actuation_mode: str = 'force') -> None:
+                 actuation_mode: str = 'force', debug: Optional[bool] = None) -> None:
         self.p = params if params is not None else SynchroParams()
+        self.debug = budget.debug_mode(debug)
         self.d = Derived(self.p)
         if actuation_mode not in ('force', 'velocity'):
             raise ConfigError(f'actuation.mode = {actuation_mode!r} is not one of '
@@ -135,8 +135,10 @@ class Synchronizer:
         self.status, self.message = 'running', ''
         self.events: List[PhaseEvent] = []
         self.report: Optional[dict] = None
+        self.reports: List[dict] = []   # every report of the last step (two may end in one)
         self.substeps = 0
         self.evaluate()
+        self.checker = budget.checker(self)
 
     # Modes of the hybrid automaton, the command and values of the last evaluation,
     # kept in the kernel's arrays (see ``layout``).
@@ -202,7 +204,8 @@ class Synchronizer:
         start = self.substeps
         self.advance(dt_s, command.knob_force_n, command.sleeve_velocity_m_s)
         return StepResult(self.t, self._phase, tuple(self.y.tolist()), self.f, self.events,
-                          self.report, self.status, self.message, self.substeps - start)
+                          self.report, self.status, self.message, self.substeps - start,
+                          list(self.reports))
 
     def advance(self, dt_s: float, knob_force_n: float,
                 sleeve_velocity_m_s: float = 0.0) -> None:
@@ -225,7 +228,7 @@ class Synchronizer:
                 else ('sleeve_velocity_m_s', sleeve_velocity_m_s)
             raise ConfigError(f'command {name} = {value!r} is not finite')
         self.C[_KNOB], self.C[_VELOCITY] = knob_force_n, sleeve_velocity_m_s
-        self.events, self.report = [], None
+        self.events, self.report, self.reports = [], None, []
         self._finish(self.t + dt_s)
 
     def advance_samples(self, dt_s: float, knob_force_n: np.ndarray,
@@ -247,7 +250,10 @@ class Synchronizer:
             raise ModelFault(f'cannot step a failed model: {self.message}')
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise ConfigError(f'dt_s = {dt_s!r} must be a positive finite number')
-        self.events, self.report = [], None
+        self.events, self.report, self.reports = [], None, []
+        if self.checker:
+            return budget.samples_one_by_one(self, dt_s, knob_force_n, sleeve_velocity_m_s, k,
+                                             n, out, stop_at_events)
         resume, cascade = -1.0, 0
         while True:
             # At most budget.SAMPLE_CHUNK samples per kernel call, so the budget is checked.
@@ -296,33 +302,11 @@ class Synchronizer:
 
     def energy_j(self, y: Optional[np.ndarray] = None) -> float:
         """Return the kinetic plus potential energy of state ``y`` (default: current) [J]."""
-        y = self.y.tolist() if y is None else y
-        p, d = self.p, self.d
-        ke = 0.5 * (p.input.inertia_kgm2 * y[W_G] ** 2 + p.output.inertia_kgm2 * y[W_O] ** 2
-                    + p.driveline.inertia_kgm2 * y[W_D] ** 2 + p.ring.inertia_kgm2 * y[W_SR] ** 2)
-        # The moving mass, the linkage and the contact phases: the rules of the kernel.
-        m = moving_sleeve_mass(self.P, self.M)
-        elastic = elastic_linkage(self.P)
-        ke += 0.5 * m * y[V_SL] ** 2 + 0.5 * p.linkage.mass_kg * y[V_FK] ** 2 * elastic
-        pe = 0.5 * p.driveline.stiffness_nm_per_rad * (y[TH_O] - y[TH_D]) ** 2
-        y0 = p.detent.preload_compression_m
-        pe += 0.5 * d.detent_nk * ((y0 + y[Y_SD]) ** 2 - y0 ** 2)
-        if elastic:
-            pe += 0.5 * p.linkage.stiffness_n_per_m * (y[X_FK] - y[X_SL]) ** 2
-        if self.ring_deflection_m:
-            pe += 0.5 * p.ring.axial_stiffness_n_per_m * self.ring_deflection_m ** 2
-        if in_dog_contact(int(self._phase)):
-            pe += self.contact_energy_j(y)
-        return ke + pe
+        return energy.stored_j(self, self.y.tolist() if y is None else y)
 
     def contact_energy_j(self, y: np.ndarray) -> float:
         """Return the elastic energy stored in the dog tooth contact [J]."""
-        d = self.d
-        pen = contact.penetration(d.half_pitch_arc_m, d.land_half_width_m, d.backlash_arc_m,
-                                  d.dog_pass_m, d.sin_dog, d.cos_dog, d.tan_dog,
-                                  y[X_SL] - self.p.sleeve.gear_chamfer_position_m,
-                                  self._mesh_arc(y))[0]
-        return 0.5 * self.p.gear.contact_stiffness_n_per_m * pen * pen if pen > 0.0 else 0.0
+        return energy.contact_j(self, y)
 
     # ---------------------------------------------------------------- stepping
     def _run_to(self, t_end: float) -> bool:
@@ -333,17 +317,22 @@ class Synchronizer:
         """
         cascade = 0
         while t_end - self.t > 1e-12 and self.status == 'running':
+            stop = budget.substep_end(self, t_end)   # t_end but in debug mode
             code, index, t, substeps = stepper.advance(
-                self.y, self.t, t_end, self.h_smooth, self.h_contact, GUARD_TABLE, self.P,
+                self.y, self.t, stop, self.h_smooth, self.h_contact, GUARD_TABLE, self.P,
                 self.MU, self.M, self.C, self.F, self.A, self.PK, self.S)
             self.t = t
             self.substeps += substeps
+            budget.observe(self)
             if budget.over_budget(self):
                 return False
             if code == stepper.REACHED:
+                if t < t_end - 1e-12:
+                    continue
                 return True
             cascade = cascade + 1 if code == stepper.INSTANT else 0
             self._on_event(code, index, cascade)
+            budget.observe(self)
         return False
 
     def _on_event(self, code: int, index: int, cascade: int) -> None:
@@ -391,6 +380,7 @@ class Synchronizer:
     def finish_shift(self, outcome: str) -> None:
         """End the tracked shift with ``outcome``; its report goes to ``report``."""
         self.report = self.tracker.finish(self, outcome)
+        self.reports.append(self.report)
 
     def _mesh_arc(self, y: np.ndarray) -> float:
         return mesh_arc(np.asarray(y, dtype=np.float64), self.P, self.M)
