@@ -1,0 +1,202 @@
+"""
+Physics fidelity after synchronization (issue 10).
+
+The invariants of every run, a seeded property fuzz over the typical and the full
+parameter ranges, and each reproducer of the issue as a regression test.
+"""
+
+import math
+
+from fuzz_cases import full_range_case, judge, run_case, typical_case
+import numpy as np
+import pytest
+from synchro_ros.cli import sim
+from synchro_ros.errors import ConfigError
+from synchro_ros.io.config import load_preset
+from synchro_ros.model import InitialState, Phase, simulate, StepProfile, Synchronizer
+from synchro_ros.model.invariants import Checker, InvariantError, phase_step_allowed
+from synchro_ros.model.state import E_FRIC, X_SL
+
+HARD = {'exception', 'not_ended', 'sleeve_travel', 'ledger', 'phase_order',
+        'sync_time_missing'}
+
+
+def _fuzz(draw, n, seed):
+    rng = np.random.default_rng(seed)
+    outcomes = []
+    while len(outcomes) < n:
+        case = draw(rng)
+        out = run_case(case)
+        if out.rejected is None:
+            outcomes.append((case, out))
+    return outcomes
+
+
+def test_fuzz_typical_ranges_keep_every_invariant():
+    runs = _fuzz(typical_case, 250, 7)
+    hard = [(c.cli(), o.defects, o.detail) for c, o in runs if o.defects & HARD]
+    assert not hard, hard[:3]
+    # Energy within 1 % and no failure in (nearly) every run (before the fixes: 3.3 %
+    # energy errors, 5 % non-finite failures, 19 % of sleeves out of their travel).
+    assert sum('energy' in o.defects for _, o in runs) <= 0.02 * len(runs)
+    assert sum('failed' in o.defects for _, o in runs) <= 0.01 * len(runs)
+
+
+def test_fuzz_full_ranges_keep_travel_ledgers_and_order():
+    runs = _fuzz(full_range_case, 120, 11)
+    bad = [(c.cli(), c.notes, o.defects, o.detail) for c, o in runs
+           if o.defects & {'exception', 'sleeve_travel', 'ledger', 'phase_order'}]
+    assert not bad, bad[:3]
+
+
+def _run(*sets, w_in=300.0, w_out=210.0, force=None, preset='passenger_car', **kw):
+    pr = load_preset(preset, dict(s.split('=') for s in sets))
+    return simulate(pr.params, StepProfile(force or pr.knob_force_n), InitialState(w_in, w_out),
+                    kw.pop('mesh', 0.1), **kw), pr.params
+
+
+@pytest.mark.parametrize('sets,w_out,force', [
+    (('model.linkage.stiffness_n_per_m=1e6',), 325.9, None),     # issue 10 item 1
+    (('model.linkage.stiffness_n_per_m=1e7',), 210.0, 128.0),
+])
+def test_sleeve_stays_in_its_travel_after_chamfer_separation(sets, w_out, force):
+    res, p = _run(*sets, w_out=w_out, force=force)
+    assert res.report is not None and res.report['completed']
+    assert np.max(res.states['sleeve_position_m']) <= p.sleeve.travel_m + 1e-9
+    assert not judge(res, p.sleeve.travel_m).defects
+
+
+def test_reverse_travel_in_ring_unblocking_is_limited_and_dissipates():
+    res, p = _run('model.input.drag_coulomb_nm=8', w_in=150.0, w_out=250.0)
+    assert res.report is not None and res.report['completed']
+    x = res.states['sleeve_position_m']
+    assert np.min(x) >= 0.0
+    fric = res.states['contact_friction_loss_j']
+    assert np.all(np.diff(fric) >= -1e-12)
+    assert res.report['energy_balance_error'] < 1e-3
+
+
+def test_truck_contact_friction_never_decreases():
+    res, p = _run(preset='heavy_truck')
+    assert np.all(np.diff(res.states['contact_friction_loss_j']) >= -1e-12)
+
+
+@pytest.mark.parametrize('k_ring', [1e6, 1e7, 1e8])
+def test_ring_compliance_is_stable_with_a_stiffer_linkage(k_ring):
+    res, p = _run(f'model.ring.axial_stiffness_n_per_m={k_ring}',
+                  'model.linkage.stiffness_n_per_m=1e7')
+    assert res.status == 'running' and res.report['completed']
+    assert res.report['energy_balance_error'] < 1e-2
+    assert np.max(res.states['sleeve_position_m']) <= p.sleeve.travel_m + 1e-9
+
+
+def test_ring_compliance_below_its_range_is_refused_with_the_reason():
+    with pytest.raises(ConfigError, match='deflect'):
+        load_preset('passenger_car', {'model.ring.axial_stiffness_n_per_m': 1e5})
+
+
+@pytest.mark.parametrize('sets', [
+    ('model.input.inertia_kgm2=0.002', 'model.input.drag_viscous_nms=10'),
+    ('model.input.inertia_kgm2=1e-4', 'model.cone.oil_film_drag_nms=0.5'),
+    ('model.input.inertia_kgm2=0.002', 'model.cone.friction_slope_s_per_rad=0.001'),
+])
+def test_stiff_drag_film_and_slope_stay_finite(sets):
+    res, p = _run(*sets)
+    assert res.status == 'running', res.message
+    if res.report is not None:
+        assert res.report['energy_balance_error'] < 1e-2
+
+
+def test_mu_slope_range_keeps_mu_physical():
+    with pytest.raises(ConfigError, match='friction_slope_s_per_rad'):
+        load_preset('passenger_car', {'model.cone.friction_slope_s_per_rad': 0.1})
+
+
+@pytest.mark.parametrize('sets,match', [
+    (('model.detent.ramp_angle_deg=70', 'model.detent.friction_coefficient=0.4'), 'detent'),
+    (('model.chamfer.ring_pointing_angle_deg=170',
+      'model.chamfer.ring_friction_coefficient=0.2'), 'ring_pointing'),
+    (('model.chamfer.gear_pointing_angle_deg=170',
+      'model.chamfer.gear_friction_coefficient=0.2'), 'gear_pointing'),
+])
+def test_self_locking_geometry_is_a_config_error_exit_2(sets, match, capsys):
+    with pytest.raises(ConfigError, match='self-locking'):
+        load_preset('passenger_car', dict(s.split('=') for s in sets))
+    argv = [a for s in sets for a in ('--set', s)]
+    assert sim.main(argv) == 2
+    err = capsys.readouterr().err
+    assert match in err and len(err.strip().splitlines()) == 1
+
+
+def test_too_stiff_to_integrate_is_refused_not_run_forever(capsys):
+    argv = ['--set', 'model.driveline.inertia_kgm2=1e-5',
+            '--set', 'model.driveline.damping_nms_per_rad=1e5']
+    assert sim.main(argv) == 2
+    assert 'too stiff' in capsys.readouterr().err
+
+
+def test_budget_stops_a_run_that_cannot_be_integrated(monkeypatch):
+    from synchro_ros.model import budget
+    monkeypatch.setattr(budget, 'SUBSTEP_BUDGET_PER_S', 10.0)
+    monkeypatch.setattr(budget, 'SUBSTEP_BUDGET_START', 10.0)
+    res, _ = _run()
+    assert res.status == 'failed' and 'substep budget' in res.message
+
+
+def test_equal_speeds_energy_and_sync_time():
+    res, _ = _run(w_in=210.0, w_out=210.0, mesh=0.01)
+    rep = res.report
+    assert rep['completed'] and rep['sync_time_s'] == 0.0
+    assert rep['energy_balance_error'] < 1e-2
+    assert rep['cone_friction_work_j'] < 0.01
+
+
+def test_energy_j_in_the_dog_phases():
+    sync = Synchronizer(load_preset('passenger_car').params, mesh_angle_rad=0.05)
+    seen = set()
+    while sync.phase != Phase.ENGAGED and sync.t < 0.5:
+        sync.step(1e-4, _cmd(70.0))
+        if sync.phase in (Phase.SECOND_BUMP_START, Phase.GEAR_TURNING, Phase.LAST_FREE_FLY):
+            seen.add(sync.phase)
+            assert math.isfinite(sync.energy_j())
+    assert seen
+
+
+def _cmd(force):
+    from synchro_ros.model import Command
+    return Command(knob_force_n=force)
+
+
+def test_debug_mode_checks_every_substep():
+    p = load_preset('passenger_car').params
+    sync = Synchronizer(p, mesh_angle_rad=0.05, debug=True)
+    while sync.report is None and sync.t < 0.5:
+        sync.step(1e-3, _cmd(70.0))
+    assert sync.report['completed'] and not sync.checker.violations
+
+
+def test_checker_catches_each_invariant():
+    chk = Checker(0.009)
+    y = np.zeros(25)
+    chk.observe(0.0, y, Phase.NEUTRAL, 0.0)
+    y2 = y.copy()
+    y2[X_SL] = 0.02
+    chk.observe(0.1, y2, Phase.FIRST_FREE_FLY, 0.0)
+    y3 = y.copy()
+    y3[E_FRIC] = -1.0
+    chk.observe(0.2, y3, Phase.ENGAGED, 0.0)
+    assert {'sleeve_travel', 'ledger', 'phase_order'} <= chk.names()
+    with pytest.raises(InvariantError):
+        Checker(0.009, raise_on=True).observe(0.0, [math.nan] * 25, Phase.NEUTRAL, 0.0)
+    assert phase_step_allowed(Phase.RING_UNBLOCKING, Phase.SYNCHRONIZATION)
+    assert not phase_step_allowed(Phase.NEUTRAL, Phase.ENGAGED)
+
+
+@pytest.mark.parametrize('angle', [88.0, 90.0, 91.5, 93.0, 95.0, 100.0])
+@pytest.mark.parametrize('boost', [0.0, 11.8])
+def test_blocking_figures_agree_with_the_models_decision(angle, boost):
+    res, p = _run(f'model.chamfer.ring_pointing_angle_deg={angle}',
+                  f'model.ring.boost_angle_deg={boost}')
+    rep = res.report
+    assert rep is not None
+    assert rep['clash'] == (not rep['blocking_condition_holds']), rep['blocking_margin']
