@@ -220,6 +220,10 @@ def test_bad_commands_are_rejected_counted_and_publishing_goes_on(twin: Probe) -
 
 def test_command_timeout_drops_the_command_to_zero(twin: Probe) -> None:
     assert twin.call(Trigger, 'reset', Trigger.Request()).success
+    # The baseline from a status sent after an earlier test's command timed out (0.5 s).
+    twin.spin_for(0.6)
+    seen = len(twin.diagnostics)
+    assert twin.spin_until(lambda: len(twin.diagnostics) > seen, 5.0)
     timeouts = int(twin.diag()['command_timeouts'])
     # 10 N is below the neutral holding force: held, visible in /diagnostics (1 Hz).
     twin.push(10.0, 5.0, until=lambda: twin.diag()['knob_force_n'] == '10.0')
