@@ -47,6 +47,15 @@ def add_shift_options(ap: argparse.ArgumentParser) -> None:
                     help='output sample period [s]')
 
 
+def add_engine_options(ap: argparse.ArgumentParser) -> None:
+    """Add ``--workers`` and ``--dask`` (where the runs of a batch or study go)."""
+    ap.add_argument('--workers', metavar='N', default=None,
+                    help='run on N local processes (default 1: this one; auto: the cores)')
+    ap.add_argument('--dask', metavar='ADDRESS', default=None,
+                    help='run on a dask.distributed scheduler tcp://HOST:PORT, or local '
+                    "(a LocalCluster); needs pip install 'synchro_ros[cluster]'")
+
+
 def parse_overrides(items: Sequence[str]) -> Dict[str, str]:
     """
     Turn ``KEY=VALUE`` strings into a mapping.

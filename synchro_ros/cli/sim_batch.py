@@ -4,16 +4,20 @@
 Both take the single-shift options of ``synchro_sim``, print a table (``--json``: one
 object ``{"runs": [...], "summary": {...}}`` and nothing else on stdout), and write
 ``--csv`` (one row per run). A progress bar goes to stderr when it is a terminal.
-Ctrl-C stops the batch, writes what finished and exits with status 130.
+Ctrl-C stops the batch, writes what finished and exits with status 130. ``--workers N``
+and ``--dask ADDRESS`` run the batch on local processes or a Dask cluster
+(:mod:`synchro_ros.studies.parallel`), with the same results.
 """
 
 import argparse
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
-from synchro_ros.cli.args import add_shift_options, check_budget, shift_setup
+from synchro_ros.cli.args import add_engine_options, add_shift_options, check_budget, \
+    shift_setup
 from synchro_ros.errors import ConfigError, SynchroError
-from synchro_ros.studies import batch_runs
+from synchro_ros.studies import batch_runs, parallel
+from synchro_ros.studies.batch_output import Collector
 from synchro_ros.studies.batch_runs import BaseRun, BatchInterrupted, RunOptions
 
 TABLE_KEYS = ('status', 'mesh_situation', 'sync_time_s', 'shift_time_s',
@@ -52,6 +56,7 @@ def add_parsers(subparsers: Any) -> None:
 
 def _add_common(ap: argparse.ArgumentParser) -> None:
     add_shift_options(ap)
+    add_engine_options(ap)
     ap.add_argument('--json', action='store_true',
                     help='print only {"runs": [...], "summary": {...}} as JSON')
     ap.add_argument('--csv', metavar='FILE', help='write one row per run to FILE')
@@ -77,9 +82,9 @@ def _parse_vary(items: Sequence[str]) -> Dict[str, float]:
     return out
 
 
-def build_specs(command: str, args: argparse.Namespace) -> List[batch_runs.RunSpec]:
+def build_specs(command: str, args: argparse.Namespace) -> Sequence[batch_runs.RunSpec]:
     """
-    Return the runs the options describe.
+    Return the runs the options describe (Monte Carlo: drawn lazily, MonteCarloDraws).
 
     :raises ConfigError: for bad parameters, keys or values
     """
@@ -93,7 +98,7 @@ def build_specs(command: str, args: argparse.Namespace) -> List[batch_runs.RunSp
     if args.runs > 1_000_000:
         raise ConfigError(f'--runs = {args.runs} is more than 1000000')
     check_budget(args.duration, args.sample, args.runs)
-    return batch_runs.montecarlo_specs(base, args.runs, args.seed, _parse_vary(args.vary))
+    return batch_runs.MonteCarloDraws(base, args.runs, args.seed, _parse_vary(args.vary))
 
 
 def _fmt(value: Any) -> str:
@@ -117,6 +122,10 @@ def format_summary(summary: Dict[str, Any]) -> str:
              + ', '.join(f'{k} {v}' for k, v in sorted(summary['status'].items())),
              'mesh situations: '
              + ', '.join(f'{k} {v}' for k, v in sorted(summary['mesh_situation'].items()))]
+    for name in ('redrawn', 'clipped'):
+        if summary.get(name):
+            lines.append(f'{name} draws (refused by the model): ' + ', '.join(
+                f'{k} {v}' for k, v in summary[name].items()))
     width = max(len(k) for k in SUMMARY_KEYS)
     lines.append(f'{"key":<{width}}  ' + '  '.join(f'{s:>11}' for s in batch_runs.STAT_NAMES))
     for key in SUMMARY_KEYS:
@@ -126,52 +135,79 @@ def format_summary(summary: Dict[str, Any]) -> str:
     return '\n'.join(lines)
 
 
-def _emit(command: str, args: argparse.Namespace, specs: List[batch_runs.RunSpec],
-          reports: List[batch_runs.Report]) -> None:
-    recs = batch_runs.records(specs[:len(reports)], reports)
-    summary = batch_runs.summarize(recs)
+def _redraw_counts(specs: Any, collector: Collector) -> None:
+    """Put the refused draws of the runs that finished into the summary."""
+    if not isinstance(specs, batch_runs.MonteCarloDraws) or not specs.vary:
+        return
+    for name, per_run in (('redrawn', specs.redrawn), ('clipped', specs.clipped)):
+        counts: Dict[str, int] = {}
+        for run, keys in per_run.items():
+            if collector.has_run(run):
+                for key, n in keys.items():
+                    counts[key] = counts.get(key, 0) + n
+        collector.extra[name] = dict(sorted(counts.items()))
+
+
+def _emit(command: str, args: argparse.Namespace, total: int, collector: Collector,
+          interrupted: bool) -> None:
+    _redraw_counts(args.specs, collector)
     if args.csv:
-        batch_runs.write_csv(args.csv, recs)
-    if command == 'sweep' and args.plot and recs:
+        collector.write_csv(args.csv)
+    if command == 'sweep' and args.plot and collector.runs:
         from synchro_ros.plotting import sweep_plot
-        sweep_plot.save(recs, args.param, args.metric or None, args.plot)
+        sweep_plot.save(list(collector.records()), args.param, args.metric or None, args.plot)
     if args.json:
-        print(batch_runs.to_json(recs, summary, requested_runs=len(specs),
-                                 interrupted=len(reports) < len(specs)))
+        collector.write_json(sys.stdout, requested_runs=total, interrupted=interrupted)
     elif command == 'sweep':
-        print(format_table(recs, args.param))
+        print(format_table(list(collector.records()), args.param))
     else:
-        print(format_summary(summary))
+        print(format_summary(collector.summary()))
+
+
+def _execute(prog: str, args: argparse.Namespace, specs: Sequence[batch_runs.RunSpec],
+             collector: Collector) -> int:
+    """Run the batch into ``collector``; return 0 or 130 (Ctrl-C)."""
+    bar = batch_runs.ProgressBar(sys.stderr)
+    engine = None
+
+    def notice(text: str) -> None:
+        bar.close()
+        print(f'{prog}: {text}', file=sys.stderr)
+    try:
+        engine = parallel.make_engine(args.workers, args.dask)
+        stats = parallel.run_batch(specs, len(specs), _options(args), collector.add,
+                                   engine, progress=bar, notice=notice)
+    except BatchInterrupted:
+        bar.close()
+        return 130
+    finally:
+        parallel.close_engine(engine)
+    if stats.lost:
+        notice(f'{sum(n for _, n in stats.lost)} run(s) lost with their workers')
+    return 0
 
 
 def run(command: str, args: argparse.Namespace) -> int:
     """Run a sweep or a Monte Carlo batch from parsed options; return the exit status."""
     prog = f'synchro_sim {command}'
+    collector = Collector()
     try:
-        specs = build_specs(command, args)
-        options = _options(args)
+        specs = args.specs = build_specs(command, args)
+        _options(args)
+        status = _execute(prog, args, specs, collector)
+        _emit(command, args, len(specs), collector, status == 130)
     except SynchroError as err:
         print(f'{prog}: error: {err}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f'{prog}: interrupted before any run', file=sys.stderr)
-        return 130
-    bar = batch_runs.ProgressBar(sys.stderr)
-    status = 0
-    try:
-        try:
-            reports = batch_runs.run_many(specs, options, progress=bar)
-        except BatchInterrupted as stop:
-            bar.close()
-            reports, status = stop.reports, 130
-        _emit(command, args, specs, reports)
-    except SynchroError as err:
-        print(f'{prog}: error: {err}', file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
+        if not hasattr(args, 'specs'):
+            print(f'{prog}: interrupted before any run', file=sys.stderr)
+            return 130
         status = 130
+    finally:
+        collector.close()
     if status == 130:
-        saved = f'; {len(reports)} written to {args.csv}' if args.csv else ''
-        print(f'{prog}: interrupted after {len(reports)} of {len(specs)} runs{saved}',
+        saved = f'; {collector.runs} written to {args.csv}' if args.csv else ''
+        print(f'{prog}: interrupted after {collector.runs} of {len(specs)} runs{saved}',
               file=sys.stderr)
     return status

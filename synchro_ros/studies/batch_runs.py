@@ -8,24 +8,21 @@ angles drawn here from the seed.
 No matplotlib here: the module is pure (numpy and the model).
 """
 
-import csv
 from dataclasses import dataclass, field
-import json
 import math
 import random
-import time
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, TextIO
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-from synchro_ros.errors import ConfigError, OutputError
-from synchro_ros.model import (InitialState, make_profile, param_specs, REPORT_KEYS,
-                               simulate, SynchroParams, VelocityProfile)
-from synchro_ros.studies.common import csv_cell
+from synchro_ros.errors import ConfigError
+from synchro_ros.model import (InitialState, make_profile, param_specs, simulate,
+                               SynchroParams, VelocityProfile)
+from synchro_ros.studies.batch_output import (  # noqa: F401 - the outputs, re-exported
+    column_names, ProgressBar, records, Report, STAT_NAMES, summarize, to_json, write_csv)
 
 RUN_OPTIONS = ('force', 'input_speed', 'output_speed', 'mesh_angle', 'delta_omega')
-STAT_NAMES = ('mean', 'std', 'min', 'max', 'p5', 'p95')
-Report = Optional[Dict[str, Any]]
+MAX_REDRAWS = 100   # draws of one scattered value before it is clipped to its base value
 Progress = Callable[[int, int], None]
 
 
@@ -216,44 +213,78 @@ def check_vary(key: str, rel: float) -> None:
         raise ConfigError(f'--vary {key}={rel}: the relative sigma must be in [0, 0.5]')
 
 
-def montecarlo_specs(base: BaseRun, runs: int, seed: int,
-                     vary: Mapping[str, float] = None) -> List[RunSpec]:
+class MonteCarloDraws:
     """
-    Return ``runs`` runs with a uniform mesh angle each and scattered parameters.
+    The runs of a Monte Carlo batch, drawn lazily in run order (an iterable of RunSpec).
 
     Per run, in this order from ``numpy.random.default_rng(seed)``: a uniform fraction
     of the dog pitch (the mesh angle, unless ``base`` fixes it), then for each ``vary``
-    key in sorted order a factor ``1 + rel * N(0, 1)`` on its base value.
+    key in sorted order a factor ``1 + rel * N(0, 1)`` on its base value. A drawn value
+    the model refuses (out of range, or against another parameter: a kinetic friction
+    coefficient above the static one) is drawn again, up to MAX_REDRAWS times, then
+    clipped to its base value; ``redrawn`` and ``clipped`` count them per run index
+    (run -> key -> count). Every run's draws depend only on the seed and its index.
 
-    :raises ConfigError: for a bad key or sigma, or a drawn value the model refuses
+    :raises ConfigError: for a bad key or sigma, or fewer than one run
     """
-    if runs < 1:
-        raise ConfigError(f'--runs = {runs} must be at least 1')
-    vary = dict(vary or {})
-    for key, rel in vary.items():
-        check_vary(key, rel)
-    rng = np.random.default_rng(seed)
-    specs = []
-    for i in range(runs):
-        fraction = float(rng.uniform())
-        run = base
-        inputs: Dict[str, Any] = {}
-        for key in sorted(vary):
-            value = _base_value(base, key) * (1.0 + vary[key] * float(rng.standard_normal()))
+
+    def __init__(self, base: BaseRun, runs: int, seed: int,
+                 vary: Mapping[str, float] = None) -> None:
+        if runs < 1:
+            raise ConfigError(f'--runs = {runs} must be at least 1')
+        self.vary = dict(vary or {})
+        for key, rel in self.vary.items():
+            check_vary(key, rel)
+        self.base, self.runs, self.seed = base, runs, seed
+        self.redrawn: Dict[int, Dict[str, int]] = {}
+        self.clipped: Dict[int, Dict[str, int]] = {}
+
+    def __len__(self) -> int:
+        """Return the number of runs."""
+        return self.runs
+
+    def __iter__(self) -> Iterator[RunSpec]:
+        """Yield the runs in order (drawing them; the counts restart)."""
+        self.redrawn.clear()
+        self.clipped.clear()
+        rng = np.random.default_rng(self.seed)
+        base = self.base
+        for i in range(self.runs):
+            fraction = float(rng.uniform())
+            run = base
+            inputs: Dict[str, Any] = {}
+            for key in sorted(self.vary):
+                value, fields_ = self._draw(i, rng, run, key)
+                run = BaseRun(fields_['params'], fields_['initial'], fields_['knob_force_n'],
+                              base.mesh_angle_rad, base.seed)
+                inputs[key] = value
+            mesh = base.mesh_angle_rad
+            if mesh is None or not math.isfinite(mesh):
+                mesh = fraction * dog_pitch_rad(run.params)
+            mesh = _mesh(run, run.params, mesh)
+            yield RunSpec(run.params, run.initial, run.knob_force_n, mesh, inputs)
+
+    def _draw(self, i: int, rng: Any, run: BaseRun, key: str) -> Any:
+        nominal = _base_value(self.base, key)
+        for attempt in range(MAX_REDRAWS):
+            value = nominal * (1.0 + self.vary[key] * float(rng.standard_normal()))
             try:
-                fields_ = apply_value(run, key, value)
-            except ConfigError as err:
-                raise ConfigError(f'run {i}: --vary {key}={vary[key]} drew {value:.6g}: '
-                                  f'{err}') from None
-            run = BaseRun(fields_['params'], fields_['initial'], fields_['knob_force_n'],
-                          base.mesh_angle_rad, base.seed)
-            inputs[key] = value
-        mesh = base.mesh_angle_rad
-        if mesh is None or not math.isfinite(mesh):
-            mesh = fraction * dog_pitch_rad(run.params)
-        mesh = _mesh(run, run.params, mesh)
-        specs.append(RunSpec(run.params, run.initial, run.knob_force_n, mesh, inputs))
-    return specs
+                return value, apply_value(run, key, value)
+            except ConfigError:
+                counts = self.redrawn.setdefault(i, {})
+                counts[key] = counts.get(key, 0) + 1
+        self.clipped.setdefault(i, {})[key] = 1
+        return nominal, apply_value(run, key, nominal)
+
+
+def montecarlo_specs(base: BaseRun, runs: int, seed: int,
+                     vary: Mapping[str, float] = None) -> List[RunSpec]:
+    """
+    Return the ``runs`` runs of :class:`MonteCarloDraws` as a list.
+
+    :raises ConfigError: for a bad key or sigma
+    """
+    return list(MonteCarloDraws(base, runs, seed, vary))
 
 
 def _base_value(base: BaseRun, key: str) -> float:
@@ -297,131 +328,3 @@ def parse_values(text: str) -> List[str]:
     if not values:
         raise ConfigError('--values is empty')
     return values
-
-
-# -- results ----------------------------------------------------------------------------
-def records(specs: Sequence[RunSpec], reports: Sequence[Report]) -> List[Dict[str, Any]]:
-    """Return one flat record per finished run: run index, inputs, status, report keys."""
-    out = []
-    for i, (spec, report) in enumerate(zip(specs, reports)):
-        rec: Dict[str, Any] = {'run': i}
-        rec.update(spec.inputs)
-        rec['knob_force_n'] = spec.knob_force_n
-        rec['input_speed_rad_s'] = spec.initial.input_speed_rad_s
-        rec['output_speed_rad_s'] = spec.initial.output_speed_rad_s
-        rec['status'] = report['outcome'] if report else 'no_report'
-        rec.update(report or {'mesh_angle_rad': spec.mesh_angle_rad})
-        out.append(rec)
-    return out
-
-
-def _numeric(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and \
-        math.isfinite(value)
-
-
-def summarize(recs: Sequence[Mapping[str, Any]]) -> Dict[str, Any]:
-    """
-    Return summary statistics of a batch.
-
-    ``runs``, the number of each ``status``, and for each numeric key (report keys and
-    inputs) its ``n`` and mean, std, min, max, p5, p95 over the runs that have it.
-    """
-    statuses: Dict[str, int] = {}
-    situations: Dict[str, int] = {}
-    for rec in recs:
-        statuses[rec['status']] = statuses.get(rec['status'], 0) + 1
-        if 'mesh_situation' in rec:
-            situations[rec['mesh_situation']] = situations.get(rec['mesh_situation'], 0) + 1
-    summary: Dict[str, Any] = {'runs': len(recs), 'status': statuses,
-                               'mesh_situation': situations, 'statistics': {}}
-    for key in column_names(recs):
-        if key == 'run':
-            continue
-        values = np.array([rec[key] for rec in recs if _numeric(rec.get(key))], dtype=float)
-        if values.size == 0:
-            continue
-        p5, p95 = np.percentile(values, [5.0, 95.0])
-        summary['statistics'][key] = {
-            'n': int(values.size), 'mean': float(values.mean()), 'std': float(values.std()),
-            'min': float(values.min()), 'max': float(values.max()),
-            'p5': float(p5), 'p95': float(p95)}
-    return summary
-
-
-def column_names(recs: Sequence[Mapping[str, Any]]) -> List[str]:
-    """Return the CSV columns: run, inputs and status first, report keys in their order."""
-    seen: List[str] = []
-    for rec in recs:
-        seen.extend(k for k in rec if k not in seen)
-    head = [k for k in seen if k not in REPORT_KEYS and not k.startswith('phase_start_s.')]
-    report = [k for k in REPORT_KEYS if k in seen]
-    phases = [k for k in seen if k.startswith('phase_start_s.')]
-    return head + report + phases
-
-
-def write_csv(path: str, recs: Sequence[Mapping[str, Any]]) -> None:
-    """
-    Write one row per run (empty cells for keys a run does not have).
-
-    :raises OutputError: if the file cannot be written
-    """
-    columns = column_names(recs)
-    try:
-        with open(path, 'w', newline='') as out:
-            writer = csv.writer(out)
-            writer.writerow(columns)
-            for rec in recs:
-                writer.writerow([csv_cell(rec.get(k)) for k in columns])
-    except OSError as err:
-        raise OutputError(f'cannot write --csv {path!r}: {err.strerror}') from None
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
-
-
-def to_json(recs: Sequence[Mapping[str, Any]], summary: Mapping[str, Any],
-            **extra: Any) -> str:
-    """Return ``{"runs": [...], "summary": {...}}`` (plus ``extra``) as one JSON line."""
-    doc = {'runs': list(recs), 'summary': dict(summary)}
-    doc.update(extra)
-    return json.dumps(_json_safe(doc), allow_nan=False, default=str)
-
-
-class ProgressBar:
-    """A one-line progress bar on a terminal stream; silent when it is not a TTY."""
-
-    def __init__(self, stream: TextIO, label: str = 'runs', width: int = 30) -> None:
-        self.stream = stream
-        self.label = label
-        self.width = width
-        self.enabled = bool(getattr(stream, 'isatty', lambda: False)())
-        self.start = time.monotonic()
-        self._line_open = False
-
-    def __call__(self, done: int, total: int) -> None:
-        """Redraw the bar for ``done`` of ``total``."""
-        if not self.enabled or total <= 0:
-            return
-        filled = int(self.width * done / total)
-        elapsed = time.monotonic() - self.start
-        self.stream.write(f'\r[{"#" * filled}{"." * (self.width - filled)}] {done}/{total} '
-                          f'{self.label} {elapsed:.1f} s')
-        self._line_open = done < total
-        if not self._line_open:
-            self.stream.write('\n')
-        self.stream.flush()
-
-    def close(self) -> None:
-        """End the line if the bar was drawn and not finished."""
-        if self._line_open:
-            self.stream.write('\n')
-            self.stream.flush()
-            self._line_open = False

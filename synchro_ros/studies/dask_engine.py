@@ -1,0 +1,103 @@
+"""
+The Dask engine of :mod:`synchro_ros.studies.parallel`: chunks on a dask.distributed cluster.
+
+``--dask tcp://host:port`` connects to a running scheduler (its workers need this
+package installed, the same version); ``--dask local`` starts a LocalCluster of one
+single-threaded worker process per core (or ``--workers N``). dask and distributed are
+the optional ``cluster`` extra: without them the engine refuses with how to install them.
+"""
+
+import logging
+import re
+from typing import Any, Iterable, List, Optional, Sequence
+
+from synchro_ros.errors import ConfigError
+from synchro_ros.studies.batch_runs import RunOptions, RunSpec
+from synchro_ros.studies.parallel import (CONNECT_TIMEOUT_S, INSTALL_HINT, parse_workers,
+                                          run_chunk)
+
+ADDRESS = re.compile(r'^(tcp|tls|inproc|ucx)://[^\s/]+$')
+
+
+def _import() -> Any:
+    try:
+        import dask
+        import distributed
+    except ImportError:
+        raise ConfigError(INSTALL_HINT) from None
+    return dask, distributed
+
+
+def _warm() -> None:
+    from synchro_ros.model.jit import warm_up
+    warm_up()
+
+
+class DaskEngine:
+    """Chunks as tasks of a dask.distributed client (``address``: a scheduler or local)."""
+
+    shared_failure = False   # a dead worker loses only the tasks it held
+
+    def __init__(self, address: str, workers: Optional[int] = None) -> None:
+        dask, distributed = _import()
+        self._distributed = distributed
+        self._cluster = None
+        address = address.strip()
+        # A task whose worker dies is reported to us at once; we run it again once.
+        with dask.config.set({'distributed.scheduler.allowed-failures': 0,
+                              'distributed.comm.timeouts.connect': f'{CONNECT_TIMEOUT_S}s'}):
+            if address == 'local':
+                self._cluster = distributed.LocalCluster(
+                    n_workers=workers or parse_workers('auto'), threads_per_worker=1,
+                    processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+                address = self._cluster.scheduler_address
+            elif not ADDRESS.match(address):
+                raise ConfigError(f'--dask {address!r} is neither local nor a scheduler '
+                                  'address tcp://HOST:PORT')
+            try:
+                self.client = distributed.Client(address, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, ValueError, TypeError) as err:
+                self._close_cluster()
+                reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+                raise ConfigError(f'cannot reach the dask scheduler {address}: '
+                                  f'{reason}') from None
+        info = self.client.scheduler_info()
+        self.workers = max(1, sum(w.get('nthreads', 1) for w in info['workers'].values()))
+        self.client.run(_warm)
+
+    def submit(self, start: int, specs: Sequence[RunSpec], options: RunOptions) -> Any:
+        """Start one chunk; return its future."""
+        return self.client.submit(run_chunk, start, specs, options, pure=False)
+
+    def wait(self, futures: Iterable[Any], timeout_s: float) -> List[Any]:
+        """Return the futures that finished within ``timeout_s``."""
+        futures = list(futures)
+        try:
+            done, _ = self._distributed.wait(futures, timeout=timeout_s,
+                                             return_when='FIRST_COMPLETED')
+        except self._distributed.TimeoutError:
+            return []
+        except TimeoutError:
+            return []
+        return list(done)
+
+    def lost(self, error: BaseException) -> bool:
+        """Tell whether ``error`` means the chunk's worker died."""
+        return isinstance(error, (self._distributed.KilledWorker,
+                                  self._distributed.comm.CommClosedError))
+
+    def recover(self) -> None:
+        """Nothing to do: the scheduler replaces nothing, the other workers go on."""
+
+    def _close_cluster(self) -> None:
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def close(self) -> None:
+        """Close the client (and the LocalCluster we started)."""
+        try:
+            self.client.close()
+        finally:
+            self._close_cluster()
+

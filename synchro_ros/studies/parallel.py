@@ -1,0 +1,277 @@
+"""
+Batches on several processes: chunks of runs on a local process pool or a Dask cluster.
+
+:func:`run_batch` cuts the runs (any iterable of :class:`RunSpec`, drawn lazily) into
+chunks, has an engine run each chunk with :func:`batch_runs.run_many` (the
+single-process batch), and hands the reports back to ``sink(start, specs, reports)`` in
+run order as the chunks finish. Every run is simulated from its own spec only, and the
+specs are drawn in this process in run order, so the same seed gives the same reports
+bit for bit with any number of workers and any engine.
+
+Engines: ``None`` (this process, run by run), :class:`LocalPool` (``--workers N``:
+processes started by forkserver, SIGINT ignored, numba's cache loaded once each) and
+:class:`DaskEngine` (``--dask ADDRESS`` or ``--dask local``; the optional ``cluster``
+extra). A chunk whose worker dies is run again once, and reported; if it fails again its
+runs are lost (counted, reported), never the batch. Only a few chunks per worker are in
+flight, so memory stays flat whatever the number of runs.
+"""
+
+import concurrent.futures as cf
+from dataclasses import dataclass, field
+import itertools
+import multiprocessing
+import os
+import signal
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+
+from synchro_ros.errors import ConfigError
+from synchro_ros.studies.batch_runs import (BatchInterrupted, Progress, Report, run_many,
+                                            RunOptions, RunSpec)
+
+CHUNK_MAX = 200          # runs per chunk at most (about 0.2 s of car shifts)
+CHUNKS_PER_WORKER = 8    # a batch is cut into at least this many chunks per worker
+IN_FLIGHT_PER_WORKER = 2
+CONNECT_TIMEOUT_S = 3.0
+KILL_HOOK = 'SYNCHRO_BATCH_TEST_KILL'   # tests: "RUN:MARKER" kills the worker of RUN once
+INSTALL_HINT = "--dask needs dask and distributed: pip install 'synchro_ros[cluster]'"
+Sink = Callable[[int, Sequence[RunSpec], List[Report]], None]
+Notice = Callable[[str], None]
+
+
+def parse_workers(text: str) -> int:
+    """
+    Parse ``--workers``: a count in [1, 256] or ``auto`` (the cores this process may use).
+
+    :raises ConfigError: for anything else
+    """
+    if text.strip().lower() == 'auto':
+        return len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') \
+            else (os.cpu_count() or 1)
+    try:
+        count = int(text)
+    except ValueError:
+        raise ConfigError(f'--workers {text!r} is neither a count nor auto') from None
+    if not 1 <= count <= 256:
+        raise ConfigError(f'--workers {count} is out of range [1, 256]')
+    return count
+
+
+def chunk_size(total: int, workers: int) -> int:
+    """Return the runs per chunk: at least CHUNKS_PER_WORKER chunks per worker."""
+    return max(1, min(CHUNK_MAX, -(-total // (workers * CHUNKS_PER_WORKER))))
+
+
+def chunks(specs: Iterable[RunSpec], size: int) -> Iterable[Tuple[int, List[RunSpec]]]:
+    """Yield ``(start, specs)`` of consecutive chunks of at most ``size`` runs."""
+    it = iter(specs)
+    start = 0
+    while True:
+        chunk = list(itertools.islice(it, size))
+        if not chunk:
+            return
+        yield start, chunk
+        start += len(chunk)
+
+
+def run_chunk(start: int, specs: Sequence[RunSpec], options: RunOptions) -> List[Report]:
+    """Run one chunk in a worker (runs ``start``, ``start + 1``, ...); return its reports."""
+    hook = os.environ.get(KILL_HOOK)
+    if hook:
+        run, _, marker = hook.partition(':')
+        if start <= int(run) < start + len(specs) and not os.path.exists(marker):
+            open(marker, 'w').close()
+            os.kill(os.getpid(), signal.SIGKILL)
+    return run_many(specs, options)
+
+
+def _worker_init() -> None:
+    """Ignore Ctrl-C (the parent stops the batch) and load the compiled kernel once."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from synchro_ros.model.jit import warm_up
+    warm_up()
+
+
+class LocalPool:
+    """``workers`` local processes (forkserver where there is one, else spawn)."""
+
+    shared_failure = True   # a dead worker breaks the pool: every chunk in flight is lost
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        methods = multiprocessing.get_all_start_methods()
+        self._context = multiprocessing.get_context(
+            'forkserver' if 'forkserver' in methods else 'spawn')
+        self._pool = self._new()
+
+    def _new(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(self.workers, mp_context=self._context,
+                                      initializer=_worker_init)
+
+    def submit(self, start: int, specs: Sequence[RunSpec], options: RunOptions) -> Any:
+        """Start one chunk; return its future."""
+        return self._pool.submit(run_chunk, start, specs, options)
+
+    def wait(self, futures: Iterable[Any], timeout_s: float) -> List[Any]:
+        """Return the futures that finished within ``timeout_s``."""
+        done, _ = cf.wait(list(futures), timeout=timeout_s, return_when=cf.FIRST_COMPLETED)
+        return list(done)
+
+    def lost(self, error: BaseException) -> bool:
+        """Tell whether ``error`` means the chunk's worker died (all in flight are lost)."""
+        return isinstance(error, cf.process.BrokenProcessPool)
+
+    def recover(self) -> None:
+        """Replace the broken pool by a new one."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = self._new()
+
+    def close(self) -> None:
+        """Stop the workers (killing them if a chunk is still running)."""
+        procs = list((getattr(self._pool, '_processes', None) or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            if proc.is_alive():
+                proc.kill()
+        for proc in procs:
+            proc.join(5.0)
+
+
+@dataclass
+class BatchStats:
+    """What happened to the chunks of a batch."""
+
+    chunks: int = 0
+    retried: List[Tuple[int, int]] = field(default_factory=list)   # (start, runs)
+    lost: List[Tuple[int, int]] = field(default_factory=list)
+    runs_done: int = 0
+
+
+def _in_process(specs: Iterable[RunSpec], total: int, options: RunOptions, sink: Sink,
+                progress: Optional[Progress], size: int, stats: BatchStats) -> None:
+    for start, chunk in chunks(specs, size):
+        shifted = None if progress is None else (lambda d, _t, s=start: progress(s + d, total))
+        try:
+            reports = run_many(chunk, options, progress=shifted)
+        except BatchInterrupted as stop:
+            sink(start, chunk[:len(stop.reports)], stop.reports)
+            stats.runs_done += len(stop.reports)
+            raise
+        sink(start, chunk, reports)
+        stats.chunks += 1
+        stats.runs_done += len(reports)
+
+
+class _Dispatch:
+    """Chunks in flight on an engine, delivered to the sink in run order."""
+
+    def __init__(self, engine: Any, options: RunOptions, sink: Sink, stats: BatchStats,
+                 notice: Notice) -> None:
+        self.engine, self.options, self.sink = engine, options, sink
+        self.stats, self.notice = stats, notice
+        self.pending: Dict[Any, Tuple[int, List[RunSpec], int]] = {}
+        self.ready: Dict[int, Tuple[List[RunSpec], Optional[List[Report]]]] = {}
+        self.next_start = 0
+
+    def submit(self, start: int, chunk: List[RunSpec], tries: int = 0) -> None:
+        self.pending[self.engine.submit(start, chunk, self.options)] = (start, chunk, tries)
+
+    def collect(self, timeout_s: float = 0.25) -> None:
+        """Wait for finished chunks; retry or give up on lost ones; deliver in order."""
+        failed = []
+        for fut in self.engine.wait(self.pending, timeout_s):
+            start, chunk, tries = self.pending.pop(fut)
+            try:
+                self.ready[start] = (chunk, fut.result())
+            except Exception as err:   # noqa: B902 - any worker failure
+                if not self.engine.lost(err):
+                    raise
+                failed.append((start, chunk, tries))
+        if failed and getattr(self.engine, 'shared_failure', False):
+            failed += [v for v in self.pending.values()]
+            self.pending.clear()
+            self.engine.recover()
+        for start, chunk, tries in sorted(failed, key=lambda f: f[0]):
+            span = f'runs {start}-{start + len(chunk) - 1}'
+            if tries == 0:
+                self.stats.retried.append((start, len(chunk)))
+                self.notice(f'a worker died; {span} run again')
+                self.submit(start, chunk, 1)
+            else:
+                self.stats.lost.append((start, len(chunk)))
+                self.notice(f'a worker died again; {span} lost')
+                self.ready[start] = (chunk, None)
+        self.deliver()
+
+    def deliver(self, gaps: bool = False) -> None:
+        """Hand ready chunks to the sink in order (``gaps``: all of them, skipping holes)."""
+        while self.ready:
+            if self.next_start not in self.ready:
+                if not gaps:
+                    return
+                self.next_start = min(self.ready)
+            chunk, reports = self.ready.pop(self.next_start)
+            if reports is not None:
+                self.sink(self.next_start, chunk, reports)
+                self.stats.runs_done += len(reports)
+            self.stats.chunks += 1
+            self.next_start += len(chunk)
+
+
+def run_batch(specs: Iterable[RunSpec], total: int, options: RunOptions, sink: Sink,
+              engine: Any = None, progress: Optional[Progress] = None,
+              notice: Notice = lambda text: None, size: Optional[int] = None) -> BatchStats:
+    """
+    Run ``total`` runs of ``specs`` on ``engine`` (None: here); feed ``sink`` in order.
+
+    :param progress: called as ``progress(done, total)`` as runs finish
+    :param notice: called with one line when a chunk is retried or lost
+    :raises BatchInterrupted: on Ctrl-C, after the finished chunks went to the sink
+        (its ``reports`` is empty: the sink has them)
+    """
+    workers = getattr(engine, 'workers', 1)
+    size = size or chunk_size(total, workers)
+    stats = BatchStats()
+    if engine is None:
+        _in_process(specs, total, options, sink, progress, size, stats)
+        return stats
+    work = _Dispatch(engine, options, sink, stats, notice)
+    try:
+        for start, chunk in chunks(specs, size):
+            while len(work.pending) >= workers * IN_FLIGHT_PER_WORKER:
+                work.collect()
+                _progress(progress, stats, total)
+            work.submit(start, chunk)
+        while work.pending:
+            work.collect()
+            _progress(progress, stats, total)
+    except KeyboardInterrupt:
+        work.deliver(gaps=True)
+        raise BatchInterrupted([]) from None
+    work.deliver(gaps=True)
+    return stats
+
+
+def _progress(progress: Optional[Progress], stats: BatchStats, total: int) -> None:
+    if progress is not None:
+        progress(stats.runs_done, total)
+
+
+def make_engine(workers: Optional[str], dask: Optional[str]) -> Any:
+    """
+    Return the engine the options ask for (None: this process).
+
+    :raises ConfigError: for a bad count, a missing dask, an unreachable scheduler
+    """
+    count = parse_workers(workers) if workers is not None else None
+    if dask is not None:
+        from synchro_ros.studies.dask_engine import DaskEngine
+        return DaskEngine(dask, count)
+    if count is None or count == 1:
+        return None
+    return LocalPool(count)
+
+
+def close_engine(engine: Any) -> None:
+    """Stop an engine from :func:`make_engine` (None is fine)."""
+    if engine is not None:
+        engine.close()
