@@ -66,7 +66,7 @@ setup(
     data_files=_data_files(),
     python_requires='>=3.10',
     install_requires=['numpy', 'numba', 'scipy', 'mcap', 'pyyaml'],
-    extras_require={'plot': ['matplotlib']},
+    extras_require={'plot': ['matplotlib'], 'cluster': ['dask', 'distributed']},
     zip_safe=True,
     maintainer='synchro_ros maintainers',
     maintainer_email='synchro_ros@example.com',

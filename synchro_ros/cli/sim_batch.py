@@ -11,7 +11,7 @@ and ``--dask ADDRESS`` run the batch on local processes or a Dask cluster
 
 import argparse
 import sys
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, Optional, Sequence
 
 from synchro_ros.cli.args import add_engine_options, add_shift_options, check_budget, \
     shift_setup

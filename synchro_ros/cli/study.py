@@ -15,9 +15,10 @@ import sys
 import time
 from typing import Optional, Sequence
 
-from synchro_ros.cli.args import Parser
+from synchro_ros.cli.args import add_engine_options, Parser
 from synchro_ros.console import pipe_safe
 from synchro_ros.errors import SynchroError
+from synchro_ros.studies import parallel
 
 STUDIES = ('timing', 'second_bump', 'design_map', 'friction_work')
 
@@ -34,15 +35,20 @@ def build_parser() -> argparse.ArgumentParser:
                     help='passenger_car (default), heavy_truck or a model YAML')
     ap.add_argument('--quick', action='store_true', help='few points (a quick check)')
     ap.add_argument('--dpi', type=int, default=90, help='PNG resolution (default 90)')
+    add_engine_options(ap)
     return ap
 
 
 def run_study(name: str, out_dir: str, preset: str = 'passenger_car', quick: bool = False,
-              dpi: int = 90) -> Sequence[str]:
+              dpi: int = 90, workers: Optional[str] = None,
+              dask: Optional[str] = None) -> Sequence[str]:
     """
     Run study ``name``; write its PNG and CSV into ``out_dir``; return both paths.
 
-    :raises SynchroError: for a bad preset, a missing matplotlib or an unwritable path
+    ``workers`` and ``dask`` are those of ``--workers`` and ``--dask`` (the same results).
+
+    :raises SynchroError: for a bad preset, a missing matplotlib or an unwritable path, a
+        bad engine option or an unreachable scheduler
     """
     module = importlib.import_module(f'synchro_ros.studies.{name}')
     from synchro_ros.plotting import pyplot, save_figure
@@ -52,7 +58,12 @@ def run_study(name: str, out_dir: str, preset: str = 'passenger_car', quick: boo
         os.makedirs(out_dir, exist_ok=True)
     except OSError as err:
         raise SynchroError(f'cannot create --out {out_dir!r}: {err.strerror}') from None
-    result = module.run(preset, quick)
+    engine = parallel.make_engine(workers, dask)
+    try:
+        with parallel.using(engine):
+            result = module.run(preset, quick)
+    finally:
+        parallel.close_engine(engine)
     png = os.path.join(out_dir, f'{name}.png')
     csv_path = os.path.join(out_dir, f'{name}.csv')
     common.write_csv(result, csv_path)
@@ -70,7 +81,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     start = time.monotonic()
     try:
-        paths = run_study(args.name, args.out, args.preset, args.quick, args.dpi)
+        paths = run_study(args.name, args.out, args.preset, args.quick, args.dpi,
+                          args.workers, args.dask)
     except SynchroError as err:
         print(f'synchro_study: error: {err}', file=sys.stderr)
         return 2

@@ -100,4 +100,3 @@ class DaskEngine:
             self.client.close()
         finally:
             self._close_cluster()
-

@@ -14,7 +14,8 @@ import numpy as np
 from synchro_ros.model import SynchroParams
 from synchro_ros.model.derived import Derived
 from synchro_ros.studies import common
-from synchro_ros.studies.batch_runs import run_many, RunSpec
+from synchro_ros.studies.batch_runs import RunSpec
+from synchro_ros.studies.parallel import run_reports
 
 NAME = 'design_map'
 MU_RANGE = (0.04, 0.16)
@@ -64,7 +65,7 @@ def run(preset: str = 'passenger_car', quick: bool = False) -> common.StudyResul
             pitch = 2 * np.pi / params.gear.dog_teeth
             specs.append(RunSpec(params, pr.initial, pr.knob_force_n, MESH_FRACTION * pitch))
             points.append((float(mu), float(angle), Derived(params).blocking_margin))
-    reports = run_many(specs)
+    reports = run_reports(specs)
     rows = []
     for (mu, angle, margin), rep in zip(points, reports):
         rows.append({'source': 'simulation', 'cone_friction_coefficient': mu,

@@ -13,7 +13,8 @@ import numpy as np
 
 from synchro_ros.model import InitialState
 from synchro_ros.studies import common
-from synchro_ros.studies.batch_runs import run_many, RunSpec
+from synchro_ros.studies.batch_runs import RunSpec
+from synchro_ros.studies.parallel import run_reports
 
 NAME = 'friction_work'
 FORCE_FACTORS, QUICK_FORCE_FACTORS = (0.6, 1.0, 1.4), (0.6, 1.4)
@@ -44,7 +45,7 @@ def run(preset: str = 'passenger_car', quick: bool = False) -> common.StudyResul
         RunSpec(pr.params, InitialState(ini.output_speed_rad_s + dw, ini.output_speed_rad_s),
                 f, MESH_FRACTION * pitch, {'delta_omega0_rad_s': dw})
         for f in forces for dw in dws]
-    reports = run_many(specs)
+    reports = run_reports(specs)
     gain = common.sleeve_force_gain(pr.params)
     j1 = pr.params.input.inertia_kgm2
     rows = []

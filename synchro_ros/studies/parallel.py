@@ -187,7 +187,7 @@ class _Dispatch:
                     raise
                 failed.append((start, chunk, tries))
         if failed and getattr(self.engine, 'shared_failure', False):
-            failed += [v for v in self.pending.values()]
+            failed += list(self.pending.values())
             self.pending.clear()
             self.engine.recover()
         for start, chunk, tries in sorted(failed, key=lambda f: f[0]):
@@ -254,6 +254,43 @@ def run_batch(specs: Iterable[RunSpec], total: int, options: RunOptions, sink: S
 def _progress(progress: Optional[Progress], stats: BatchStats, total: int) -> None:
     if progress is not None:
         progress(stats.runs_done, total)
+
+
+_STUDY_ENGINE: List[Any] = [None]
+
+
+class using:   # noqa: N801 - used as a context manager, like a function
+    """Within ``with using(engine):``, :func:`run_reports` runs on ``engine``."""
+
+    def __init__(self, engine: Any) -> None:
+        self.engine = engine
+
+    def __enter__(self) -> Any:
+        self.previous = _STUDY_ENGINE[0]
+        _STUDY_ENGINE[0] = self.engine
+        return self.engine
+
+    def __exit__(self, *exc: Any) -> None:
+        _STUDY_ENGINE[0] = self.previous
+
+
+def run_reports(specs: Sequence[RunSpec], options: RunOptions = RunOptions()) -> List[Report]:
+    """
+    Return the reports of ``specs`` in order, on the engine of :class:`using` (the studies).
+
+    :raises BatchInterrupted: on Ctrl-C
+    """
+    out: List[Report] = []
+
+    def sink(start: int, chunk: Sequence[RunSpec], reports: List[Report]) -> None:
+        out.extend(reports)
+    engine = _STUDY_ENGINE[0]
+    if engine is None:
+        return run_many(specs, options)
+    stats = run_batch(specs, len(specs), options, sink, engine)
+    if stats.lost:
+        raise ConfigError(f'{sum(n for _, n in stats.lost)} run(s) lost with their workers')
+    return out
 
 
 def make_engine(workers: Optional[str], dask: Optional[str]) -> Any:

@@ -15,8 +15,8 @@ import numpy as np
 from synchro_ros.model import MESH_SITUATIONS
 from synchro_ros.model.derived import Derived
 from synchro_ros.studies import common
-from synchro_ros.studies.batch_runs import (BaseRun, montecarlo_specs, run_many,
-                                            sweep_specs)
+from synchro_ros.studies.batch_runs import BaseRun, montecarlo_specs, sweep_specs
+from synchro_ros.studies.parallel import run_reports
 
 NAME = 'second_bump'
 TARGET_RATIO = 1.0 / 3.0
@@ -49,7 +49,7 @@ def run(preset: str = 'passenger_car', quick: bool = False) -> common.StudyResul
     angles = [pitch * i / n for i in range(n)]
     sweep = sweep_specs(base, 'mesh_angle', angles)
     mc = montecarlo_specs(base, QUICK_MC_RUNS if quick else MC_RUNS, SEED)
-    reports = run_many(sweep + mc)
+    reports = run_reports(sweep + mc)
     rows = []
     for i, (spec, rep) in enumerate(zip(sweep + mc, reports)):
         source = 'sweep' if i < len(sweep) else 'montecarlo'

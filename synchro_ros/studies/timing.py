@@ -13,7 +13,8 @@ import numpy as np
 
 from synchro_ros.model import InitialState
 from synchro_ros.studies import common
-from synchro_ros.studies.batch_runs import run_many, RunSpec
+from synchro_ros.studies.batch_runs import RunSpec
+from synchro_ros.studies.parallel import run_reports
 
 NAME = 'timing'
 FACTORS = {'delta_omega': (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75),
@@ -66,7 +67,7 @@ def run(preset: str = 'passenger_car', quick: bool = False) -> common.StudyResul
         pitch = 2 * np.pi / params.gear.dog_teeth
         specs.append(RunSpec(params, InitialState(w_out + pt['delta_omega0_rad_s'], w_out),
                              knob, MESH_FRACTION * pitch))
-    reports = run_many(specs)
+    reports = run_reports(specs)
     rows = []
     for (panel, variant, pt), spec, rep in zip(points, specs, reports):
         dws = common.report_value(rep, 'delta_omega_at_sync_start_rad_s')
