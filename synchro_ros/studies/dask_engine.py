@@ -8,13 +8,14 @@ the optional ``cluster`` extra: without them the engine refuses with how to inst
 """
 
 import logging
+import os
 import re
 from typing import Any, Iterable, List, Optional, Sequence
 
 from synchro_ros.errors import ConfigError
 from synchro_ros.studies.batch_runs import RunOptions, RunSpec
-from synchro_ros.studies.parallel import (CONNECT_TIMEOUT_S, INSTALL_HINT, parse_workers,
-                                          run_chunk)
+from synchro_ros.studies.parallel import (CONNECT_TIMEOUT_S, INSTALL_HINT, KILL_HOOK,
+                                          parse_workers, run_chunk)
 
 ADDRESS = re.compile(r'^(tcp|tls|inproc|ucx)://[^\s/]+$')
 
@@ -42,7 +43,15 @@ class DaskEngine:
         dask, distributed = _import()
         self._distributed = distributed
         self._cluster = None
-        address = address.strip()
+        self.client = None
+        try:
+            self._start(dask, distributed, address.strip(), workers)
+        except BaseException:   # Ctrl-C while starting too: leave no cluster behind
+            self.close()
+            raise
+
+    def _start(self, dask: Any, distributed: Any, address: str,
+               workers: Optional[int]) -> None:
         # A task whose worker dies is reported to us at once; we run it again once.
         with dask.config.set({'distributed.scheduler.allowed-failures': 0,
                               'distributed.comm.timeouts.connect': f'{CONNECT_TIMEOUT_S}s'}):
@@ -57,17 +66,21 @@ class DaskEngine:
             try:
                 self.client = distributed.Client(address, timeout=CONNECT_TIMEOUT_S)
             except (OSError, ValueError, TypeError) as err:
-                self._close_cluster()
                 reason = str(err).splitlines()[0] if str(err) else type(err).__name__
                 raise ConfigError(f'cannot reach the dask scheduler {address}: '
                                   f'{reason}') from None
         info = self.client.scheduler_info()
         self.workers = max(1, sum(w.get('nthreads', 1) for w in info['workers'].values()))
-        self.client.run(_warm)
+        try:
+            self.client.run(_warm)
+        except ImportError as err:
+            raise ConfigError(f'the workers of {address} cannot import synchro_ros '
+                              f'({err}): install it there, the same version') from None
 
     def submit(self, start: int, specs: Sequence[RunSpec], options: RunOptions) -> Any:
         """Start one chunk; return its future."""
-        return self.client.submit(run_chunk, start, specs, options, pure=False)
+        return self.client.submit(run_chunk, start, specs, options,
+                                  os.environ.get(KILL_HOOK), pure=False)
 
     def wait(self, futures: Iterable[Any], timeout_s: float) -> List[Any]:
         """Return the futures that finished within ``timeout_s``."""
@@ -90,6 +103,7 @@ class DaskEngine:
         """Nothing to do: the scheduler replaces nothing, the other workers go on."""
 
     def _close_cluster(self) -> None:
+        """Close the LocalCluster we started, if any."""
         if self._cluster is not None:
             self._cluster.close()
             self._cluster = None
@@ -97,6 +111,8 @@ class DaskEngine:
     def close(self) -> None:
         """Close the client (and the LocalCluster we started)."""
         try:
-            self.client.close()
+            if self.client is not None:
+                self.client.close()
+                self.client = None
         finally:
             self._close_cluster()

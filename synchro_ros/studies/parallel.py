@@ -17,11 +17,13 @@ flight, so memory stays flat whatever the number of runs.
 """
 
 import concurrent.futures as cf
+import contextlib
 from dataclasses import dataclass, field
 import itertools
 import multiprocessing
 import os
 import signal
+import threading
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 from synchro_ros.errors import ConfigError
@@ -73,15 +75,33 @@ def chunks(specs: Iterable[RunSpec], size: int) -> Iterable[Tuple[int, List[RunS
         start += len(chunk)
 
 
-def run_chunk(start: int, specs: Sequence[RunSpec], options: RunOptions) -> List[Report]:
-    """Run one chunk in a worker (runs ``start``, ``start + 1``, ...); return its reports."""
-    hook = os.environ.get(KILL_HOOK)
+def run_chunk(start: int, specs: Sequence[RunSpec], options: RunOptions,
+              hook: Optional[str] = None) -> List[Report]:
+    """
+    Run one chunk in a worker (runs ``start``, ``start + 1``, ...); return its reports.
+
+    :param hook: the parent's KILL_HOOK variable (tests: a worker that dies)
+    """
     if hook:
         run, _, marker = hook.partition(':')
         if start <= int(run) < start + len(specs) and not os.path.exists(marker):
             open(marker, 'w').close()
             os.kill(os.getpid(), signal.SIGKILL)
     return run_many(specs, options)
+
+
+@contextlib.contextmanager
+def deferred_sigint() -> Any:
+    """Hold Ctrl-C back while a chunk goes to the sink (a chunk is added whole or not)."""
+    main = hasattr(signal, 'pthread_sigmask') and \
+        threading.current_thread() is threading.main_thread()
+    if main:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        if main:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _worker_init() -> None:
@@ -109,7 +129,7 @@ class LocalPool:
 
     def submit(self, start: int, specs: Sequence[RunSpec], options: RunOptions) -> Any:
         """Start one chunk; return its future."""
-        return self._pool.submit(run_chunk, start, specs, options)
+        return self._pool.submit(run_chunk, start, specs, options, os.environ.get(KILL_HOOK))
 
     def wait(self, futures: Iterable[Any], timeout_s: float) -> List[Any]:
         """Return the futures that finished within ``timeout_s``."""
@@ -153,10 +173,12 @@ def _in_process(specs: Iterable[RunSpec], total: int, options: RunOptions, sink:
         try:
             reports = run_many(chunk, options, progress=shifted)
         except BatchInterrupted as stop:
-            sink(start, chunk[:len(stop.reports)], stop.reports)
+            with deferred_sigint():
+                sink(start, chunk[:len(stop.reports)], stop.reports)
             stats.runs_done += len(stop.reports)
             raise
-        sink(start, chunk, reports)
+        with deferred_sigint():
+            sink(start, chunk, reports)
         stats.chunks += 1
         stats.runs_done += len(reports)
 
@@ -211,7 +233,8 @@ class _Dispatch:
                 self.next_start = min(self.ready)
             chunk, reports = self.ready.pop(self.next_start)
             if reports is not None:
-                self.sink(self.next_start, chunk, reports)
+                with deferred_sigint():
+                    self.sink(self.next_start, chunk, reports)
                 self.stats.runs_done += len(reports)
             self.stats.chunks += 1
             self.next_start += len(chunk)
