@@ -41,8 +41,8 @@ def _reference(capsys, tmp_path):
 
 @pytest.mark.parametrize('engine,kill', [(['--workers', '2'], True), (['--workers', '3'], False),
                                          (['--dask', 'local', '--workers', '2'], True)])
-def test_same_runs_and_summary_on_any_engine_even_when_a_worker_dies(engine, kill, capsys,
-                                                                      tmp_path, monkeypatch):
+def test_same_runs_and_summary_on_any_engine_even_when_a_worker_dies(
+        engine, kill, capsys, tmp_path, monkeypatch):
     pytest.importorskip('distributed') if '--dask' in engine else None
     ref = _reference(capsys, tmp_path)
     marker = tmp_path / 'killed'
@@ -149,12 +149,12 @@ def test_bad_worker_count_is_one_line_and_exit_2(workers, needle, capsys):
     assert rc == 2 and out == '' and len(err.strip().splitlines()) == 1 and needle in err
 
 
-def test_without_dask_the_option_says_how_to_install_and_workers_still_work(capsys,
-                                                                           monkeypatch):
+def test_without_dask_the_option_says_how_to_install_and_workers_still_work(
+        capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, 'distributed', None)   # import fails as if absent
     rc, out, err = _main(capsys, 'montecarlo', '--runs', '4', '--dask', 'local')
     assert rc == 2 and out == ''
-    assert err.strip() == ("synchro_sim montecarlo: error: --dask needs dask and "
+    assert err.strip() == ('synchro_sim montecarlo: error: --dask needs dask and '
                            "distributed: pip install 'synchro_ros[cluster]'")
     rc, out, err = _main(capsys, 'montecarlo', '--runs', '4', '--workers', '2', '--json')
     assert rc == 0 and len(json.loads(out)['runs']) == 4, err
