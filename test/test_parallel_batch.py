@@ -169,16 +169,17 @@ def test_study_on_workers_gives_the_same_csv(tmp_path):
 
 
 # -- Monte Carlo draws the model refuses --------------------------------------------------
-def _readme_command(prefix):
+def _readme_command(prefix, needle=''):
     with open(README, encoding='utf-8') as text:
-        lines = [line.strip()[2:] for line in text if line.strip().startswith('$ ' + prefix)]
+        lines = [line.strip()[2:] for line in text
+                 if line.strip().startswith('$ ' + prefix) and needle in line]
     assert len(lines) == 1, lines
     return shlex.split(lines[0])[1:]            # without 'synchro_sim'
 
 
 def test_readme_montecarlo_example_redraws_instead_of_aborting(capsys, tmp_path,
                                                                monkeypatch):
-    args = _readme_command('synchro_sim montecarlo')
+    args = _readme_command('synchro_sim montecarlo', '--vary')
     assert args[:3] == ['montecarlo', '--runs', '500'] and '--csv' in args
     args[2] = '60'                              # the README's command with fewer runs
     monkeypatch.chdir(tmp_path)                 # its --csv mc.csv lands here
