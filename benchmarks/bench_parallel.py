@@ -84,6 +84,10 @@ def main():
         print(f'overhead per chunk: {(t_small / 400 * 2 - 2.0 / rate) * 1e3:.2f} ms '
               f'(Dask, 400 one-run chunks: {t_small:.2f} s)')
         cluster.close()
+    before = _worker_rss(pool)
+    print('peak RSS per worker before the long batch: '
+          + ', '.join(f'{v:.0f}' for v in sorted(before.values())) + ' MiB, this process '
+          f'{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0:.0f} MiB')
     collector = Collector()
     start = time.perf_counter()
     parallel.run_batch(_specs(args.rss_runs), args.rss_runs, batch_runs.RunOptions(),
