@@ -1,6 +1,7 @@
 """
-Batches on several processes: shifts per second on 1 and 2 local workers and on a Dask
-LocalCluster of 2 workers, the start-up cost, the overhead per chunk, peak RSS.
+Batches on several processes: shifts per second, start-up, overhead per chunk, RSS.
+
+On this process, on 2 local workers and on a Dask LocalCluster of 2 workers.
 
     python benchmarks/bench_parallel.py [--runs 4000] [--rss-runs 100000] [--no-dask]
 
@@ -57,7 +58,7 @@ def _own_rss():
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
     ap.add_argument('--runs', type=int, default=4000)
     ap.add_argument('--rss-runs', type=int, default=100000)
     ap.add_argument('--no-dask', action='store_true')
