@@ -79,6 +79,10 @@ def test_chunking_does_not_change_a_run():
         assert got == whole and stats.runs_done == 7
 
 
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)   # even if this process ignores it
+
+
 def _wait_for_progress(fd, proc, deadline_s):
     """Read the child's progress bar (a pty) until some runs are done; return the text."""
     text = ''
@@ -99,11 +103,12 @@ def test_ctrl_c_during_a_distributed_batch_keeps_finished_runs(engine, tmp_path)
     master, slave = pty.openpty()               # stderr a terminal: the progress bar
     proc = subprocess.Popen([sys.executable, '-m', 'synchro_ros.cli.sim', 'montecarlo',
                              '--runs', '100000', '--csv', str(path), *engine],
-                            stdout=subprocess.PIPE, stderr=slave, text=True)
+                            stdout=subprocess.PIPE, stderr=slave, text=True,
+                            start_new_session=True, preexec_fn=_default_sigint)
     os.close(slave)
     try:
         _wait_for_progress(master, proc, 90.0)
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)      # as Ctrl-C on a terminal: to every process
         out, _ = proc.communicate(timeout=60)
         err = ''
         while select.select([master], [], [], 0.5)[0]:

@@ -10,6 +10,8 @@ the optional ``cluster`` extra: without them the engine refuses with how to inst
 import logging
 import os
 import re
+import signal
+import threading
 from typing import Any, Iterable, List, Optional, Sequence
 
 from synchro_ros.errors import ConfigError
@@ -34,6 +36,23 @@ def _warm() -> None:
     warm_up()
 
 
+def _local_cluster(distributed: Any, workers: Optional[int]) -> Any:
+    """
+    Start a LocalCluster whose processes ignore Ctrl-C (this process stops the batch).
+
+    They inherit SIGINT ignored (Ctrl-C while it starts is ignored too).
+    """
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        return distributed.LocalCluster(
+            n_workers=workers or parse_workers('auto'), threads_per_worker=1,
+            processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+
+
 class DaskEngine:
     """Chunks as tasks of a dask.distributed client (``address``: a scheduler or local)."""
 
@@ -56,9 +75,7 @@ class DaskEngine:
         with dask.config.set({'distributed.scheduler.allowed-failures': 0,
                               'distributed.comm.timeouts.connect': f'{CONNECT_TIMEOUT_S}s'}):
             if address == 'local':
-                self._cluster = distributed.LocalCluster(
-                    n_workers=workers or parse_workers('auto'), threads_per_worker=1,
-                    processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+                self._cluster = _local_cluster(distributed, workers)
                 address = self._cluster.scheduler_address
             elif not ADDRESS.match(address):
                 raise ConfigError(f'--dask {address!r} is neither local nor a scheduler '
