@@ -46,6 +46,22 @@ def _started(make):
     return engine, time.perf_counter() - start
 
 
+def _timed(specs):
+    start = time.perf_counter()
+    batch_runs.run_many(specs)
+    return time.perf_counter() - start
+
+
+def _free_cores(pool, runs=500):
+    """Print one chunk's time alone and on both workers at once (2 free cores: equal)."""
+    specs = list(_specs(runs))
+    alone = pool._pool.submit(_timed, specs).result()
+    both = [f.result() for f in [pool._pool.submit(_timed, specs) for _ in range(2)]]
+    print(f'cores check       : {runs} runs take {alone:.2f} s on one worker alone, '
+          + ' and '.join(f'{t:.2f}' for t in both) + ' s on both at once '
+          f'({2 * alone / max(both):.2f} of 2 cores free for us)')
+
+
 def _worker_rss(engine):
     """Return {pid: peak RSS [MiB]} of the workers of a LocalPool."""
     futs = [engine._pool.submit(_own_rss) for _ in range(8 * engine.workers)]
@@ -71,6 +87,7 @@ def main():
     two, t_two = _rate(pool, args.runs)
     print(f'2 local workers   : {two:8.0f} shifts/s ({t_two:.2f} s)  {two / one:.2f}x  '
           f'(start-up {start_s:.2f} s: pool and numba cache in each worker)')
+    _free_cores(pool)
     small, t_small = _rate(pool, 400, size=1)
     per_run = 2.0 / two
     print(f'overhead per chunk: {(t_small / 400 * 2 - per_run) * 1e3:.2f} ms '
