@@ -12,7 +12,7 @@ import time
 from model_helpers import IDEAL
 import numpy as np
 import pytest
-from synchro_ros.cli import sim, sim_batch
+from synchro_ros.cli import sim
 from synchro_ros.io.config import load_preset
 from synchro_ros.studies import batch_runs
 
@@ -134,7 +134,7 @@ def test_progress_bar_only_on_a_terminal():
             return True
     tty, pipe = Tty(), io.StringIO()
     for stream in (tty, pipe):
-        bar = sim_batch.ProgressBar(stream)
+        bar = batch_runs.ProgressBar(stream)
         bar(1, 4)
         bar(4, 4)
     assert '\r[' in tty.getvalue() and '4/4 runs' in tty.getvalue()
@@ -167,7 +167,7 @@ def test_sigint_stops_a_real_run(tmp_path):
     proc = subprocess.Popen([sys.executable, '-m', 'synchro_ros.cli.sim', 'montecarlo',
                              '--runs', '100000', '--csv', str(path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)    # start-up and 100000 run specs take 1-3 s; the runs take minutes
+    time.sleep(10.0)   # start-up and 100000 run specs take 1-3 s (6+ s on a loaded machine)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
