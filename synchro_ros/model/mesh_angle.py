@@ -20,7 +20,7 @@ def dog_pitch_rad(params: SynchroParams) -> float:
 
 
 def given(angle_rad: Optional[float]) -> Optional[float]:
-    """Return the angle as a float, or None if it is not given (None or not finite)."""
+    """Return the angle as a float, or None when it is absent: None or not finite."""
     if angle_rad is None or not math.isfinite(angle_rad):
         return None
     return float(angle_rad)

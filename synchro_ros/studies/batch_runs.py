@@ -386,4 +386,3 @@ def to_json(recs: Sequence[Mapping[str, Any]], summary: Mapping[str, Any],
     doc = {'runs': list(recs), 'summary': dict(summary)}
     doc.update(extra)
     return json.dumps(_json_safe(doc), allow_nan=False, default=str)
-
