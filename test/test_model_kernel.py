@@ -14,6 +14,7 @@ from synchro_ros.model import (Command, FORCE_NAMES, make_profile, Phase, RampPr
                                StepProfile, Synchronizer, VelocityProfile)
 from synchro_ros.model import jit, layout
 from synchro_ros.model.dynamics import in_dog_contact
+from synchro_ros.model.scenario import Scenario
 from synchro_ros.model.signs import direction, signum
 from synchro_ros.model.state import Force, V_SL
 from synchro_ros.model.transitions import EVENTS, GUARD_TABLE
@@ -177,7 +178,14 @@ def test_simulate_with_a_model_refuses_the_arguments_it_would_ignore():
                {'seed': 3}, {'actuation_mode': 'velocity'}):
         with pytest.raises(ConfigError, match=next(iter(kw))):
             simulate(model=sync, **kw)
+        if 'params' not in kw:
+            with pytest.raises(ConfigError, match=next(iter(kw))):
+                simulate(scenario=Scenario(), **kw)
     assert simulate(model=sync, duration_s=0.01).status == 'running'
+    assert Scenario(mesh_angle_rad=math.nan).mesh_angle_rad is None
+    same = simulate(CAR.params, StepProfile(70.0), CAR.initial, 0.05)
+    other = simulate(CAR.params, StepProfile(70.0), scenario=Scenario(CAR.initial, 0.05))
+    assert same.report == other.report
 
 
 def test_one_profile_builder_for_force_and_velocity_actuation():

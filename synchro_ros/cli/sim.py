@@ -18,7 +18,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.io.config import load_preset, Preset
-from synchro_ros.model import InitialState, make_profile, simulate, SimulationResult
+from synchro_ros.model import InitialState, make_profile, Scenario, simulate, SimulationResult
 
 
 class _Parser(argparse.ArgumentParser):
@@ -127,8 +127,9 @@ def _simulate(args: argparse.Namespace, preset: Preset, initial: InitialState,
               force: float) -> SimulationResult:
     profile = make_profile(args.profile, force, args.ramp_rate, args.actuation,
                            args.sleeve_velocity)
-    return simulate(preset.params, profile, initial, args.mesh_angle, args.seed,
-                    args.duration, args.sample, actuation_mode=args.actuation)
+    scenario = Scenario(initial, args.mesh_angle, args.seed, args.actuation)
+    return simulate(preset.params, profile, duration_s=args.duration, sample_s=args.sample,
+                    scenario=scenario)
 
 
 def _initial(preset: Preset, args: argparse.Namespace) -> InitialState:

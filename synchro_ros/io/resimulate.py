@@ -16,7 +16,7 @@ from typing import Dict, Iterator, List, Optional, Tuple
 
 from synchro_ros.errors import SessionFileError
 from synchro_ros.io import cdr, session_reader, twin_session
-from synchro_ros.model import Command, StepResult, Synchronizer
+from synchro_ros.model import Command, Scenario, StepResult
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 STAMP_MATCH_S = 1e-7
@@ -134,8 +134,8 @@ def replay(configs: list, commands: list, overrides: Optional[dict] = None,
         params = cfg['params']
         if overrides:
             params = type(params).from_mapping(overrides, base=params)
-        sync = Synchronizer(params, cfg['initial_state'], cfg['mesh_angle_rad'],
-                            cfg['seed'], cfg['actuation_mode'])
+        sync = Scenario(cfg['initial_state'], cfg['mesh_angle_rad'], cfg['seed'],
+                        cfg['actuation_mode']).model(params)
         if with_start:
             yield t0, StepResult(0.0, sync.phase, tuple(sync.y), dict(sync.f))
         mine = [c for c in commands if t0 - STAMP_MATCH_S <= c[0] < t1 - STAMP_MATCH_S]

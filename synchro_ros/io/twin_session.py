@@ -19,12 +19,11 @@ re-running them reproduces the recorded states to rounding.
 """
 
 import json
-import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from synchro_ros.io import cdr
 from synchro_ros.io.qos_yaml import QosProfile, to_yaml
-from synchro_ros.model import InitialState, SynchroParams
+from synchro_ros.model import InitialState, mesh_angle, SynchroParams
 from synchro_ros.model.state import (PHI_SR, TH_D, TH_G, TH_O, V_SL, W_D, W_G, W_O, W_SR,
                                      X_SL)
 
@@ -90,7 +89,7 @@ def encode_config(params: SynchroParams, initial: InitialState,
                   mesh_angle_rad: Optional[float], seed: int, actuation_mode: str,
                   time_offset_s: float) -> bytes:
     """Return the ``model_config`` message (JSON in a String)."""
-    mesh = None if mesh_angle_rad is None or math.isnan(mesh_angle_rad) else mesh_angle_rad
+    mesh = mesh_angle.given(mesh_angle_rad)   # NaN: not given (drawn by the model)
     doc = {'model_parameters': params.to_mapping(),
            'initial': {'input_speed_rad_s': initial.input_speed_rad_s,
                        'output_speed_rad_s': initial.output_speed_rad_s},

@@ -20,10 +20,10 @@ def dog_pitch_rad(params: SynchroParams) -> float:
 
 
 def given(angle_rad: Optional[float]) -> Optional[float]:
-    """Return the angle as a float, or None when it is absent: None or not finite."""
+    """Return the angle (unchanged), or None when it is absent: None or not finite."""
     if angle_rad is None or not math.isfinite(angle_rad):
         return None
-    return float(angle_rad)
+    return angle_rad
 
 
 def draw(rng: random.Random, pitch_rad: float) -> float:

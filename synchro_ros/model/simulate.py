@@ -12,6 +12,7 @@ from synchro_ros.model.params import SynchroParams
 from synchro_ros.model.phases import Phase
 from synchro_ros.model.state import (Command, FORCE_NAMES, InitialState, N_STATE,
                                      PhaseEvent, STATE_NAMES)
+from synchro_ros.model.scenario import Scenario
 from synchro_ros.model.stepper import record
 from synchro_ros.model.synchronizer import Synchronizer
 
@@ -129,26 +130,34 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
              initial: InitialState = None, mesh_angle_rad: Optional[float] = None,
              seed: int = 0, duration_s: float = 2.0, sample_s: float = 1e-3,
              settle_s: float = 0.02, actuation_mode: str = 'force',
-             model: Synchronizer = None) -> SimulationResult:
+             model: Synchronizer = None, scenario: Scenario = None) -> SimulationResult:
     """
     Run one shift offline until it ends (plus ``settle_s``) or ``duration_s`` passes.
 
     :param sample_s: output sample period (the model substeps internally)
+    :param scenario: the initial speeds, mesh angle, seed and actuation in one (instead
+        of ``initial``, ``mesh_angle_rad``, ``seed`` and ``actuation_mode``)
     :param model: a model to run on from its current state, instead of a new one made
-        of ``params``, ``initial``, ``mesh_angle_rad``, ``seed`` and ``actuation_mode``
+        of ``params`` and the scenario
     :return: the samples, every phase transition and the report (None if the shift
         did not end within ``duration_s``)
-    :raises ConfigError: for ``model`` together with any of the arguments it replaces
+    :raises ConfigError: for ``model`` or ``scenario`` together with arguments they
+        replace
     """
+    given = [name for name, value, default in (
+        ('initial', initial, None), ('mesh_angle_rad', mesh_angle_rad, None),
+        ('seed', seed, 0), ('actuation_mode', actuation_mode, 'force')) if value != default]
     if model is not None:
-        given = [name for name, value, default in (
-            ('params', params, None), ('initial', initial, None),
-            ('mesh_angle_rad', mesh_angle_rad, None), ('seed', seed, 0),
-            ('actuation_mode', actuation_mode, 'force')) if value != default]
-        if given:
-            raise ConfigError(f'simulate(model=...) runs the model as it is; '
-                              f'{", ".join(given)} would be ignored')
-    sync = model or Synchronizer(params, initial, mesh_angle_rad, seed, actuation_mode)
+        given = (['params'] if params is not None else []) + given + (
+            ['scenario'] if scenario is not None else [])
+        _refuse('model', given)
+        sync = model
+    elif scenario is not None:
+        _refuse('scenario', given)
+        sync = scenario.model(params)
+    else:
+        sync = Scenario(initial if initial is not None else InitialState(), mesh_angle_rad,
+                        seed, actuation_mode).model(params)
     n_max = int(math.ceil(duration_s / sample_s))
     times, phases = np.empty(n_max + 1), np.empty(n_max + 1, dtype=np.int64)
     data, fdata = np.empty((n_max + 1, N_STATE)), np.empty((n_max + 1, N_FORCES))
@@ -163,6 +172,12 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
         {name: data[:, i] for i, name in enumerate(STATE_NAMES)},
         {name: fdata[:, i] for i, name in enumerate(FORCE_NAMES)},
         events, report, sync.status, sync.message, commands)
+
+
+def _refuse(replacing: str, given: List[str]) -> None:
+    if given:
+        raise ConfigError(f'simulate({replacing}=...) replaces {", ".join(given)}: '
+                          'they would be ignored')
 
 
 def _run_profile(sync: Synchronizer, profile: Profile, sample_s: float, n_max: int,

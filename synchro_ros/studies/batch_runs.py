@@ -18,7 +18,7 @@ import numpy as np
 
 from synchro_ros.errors import ConfigError
 from synchro_ros.model import (InitialState, make_profile, param_specs, REPORT_KEYS,
-                               simulate, SynchroParams)
+                               Scenario, simulate, SynchroParams)
 from synchro_ros.model import mesh_angle
 from synchro_ros.model.mesh_angle import dog_pitch_rad
 from synchro_ros.studies.common import csv_cell
@@ -72,9 +72,9 @@ def simulate_one(spec: RunSpec, options: RunOptions) -> Report:
     """
     profile = make_profile(options.profile, spec.knob_force_n, options.ramp_rate_n_per_s,
                            options.actuation_mode, options.sleeve_velocity_m_s)
-    result = simulate(spec.params, profile, spec.initial, spec.mesh_angle_rad, 0,
-                      options.duration_s, options.sample_s, 0.0,
-                      actuation_mode=options.actuation_mode)
+    scenario = Scenario(spec.initial, spec.mesh_angle_rad, 0, options.actuation_mode)
+    result = simulate(spec.params, profile, duration_s=options.duration_s,
+                      sample_s=options.sample_s, settle_s=0.0, scenario=scenario)
     return result.report if result.status == 'running' else None
 
 
