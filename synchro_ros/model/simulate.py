@@ -10,9 +10,9 @@ from synchro_ros.errors import ConfigError
 from synchro_ros.model.layout import N_FORCES
 from synchro_ros.model.params import SynchroParams
 from synchro_ros.model.phases import Phase
+from synchro_ros.model.scenario import Scenario
 from synchro_ros.model.state import (Command, FORCE_NAMES, InitialState, N_STATE,
                                      PhaseEvent, STATE_NAMES)
-from synchro_ros.model.scenario import Scenario
 from synchro_ros.model.stepper import record
 from synchro_ros.model.synchronizer import Synchronizer
 
