@@ -21,7 +21,7 @@ from synchro_ros.cli.args import add_shift_options, Parser, shift_setup
 from synchro_ros.console import pipe_safe
 from synchro_ros.errors import OutputError, SynchroError
 from synchro_ros.io.config import Preset
-from synchro_ros.model import InitialState, make_profile, simulate, SimulationResult
+from synchro_ros.model import InitialState, make_profile, Scenario, simulate, SimulationResult
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -61,8 +61,9 @@ def _simulate(args: argparse.Namespace, preset: Preset, initial: InitialState,
               force: float) -> SimulationResult:
     profile = make_profile(args.profile, force, args.ramp_rate, args.actuation,
                            args.sleeve_velocity)
-    return simulate(preset.params, profile, initial, args.mesh_angle, args.seed,
-                    args.duration, args.sample, actuation_mode=args.actuation)
+    scenario = Scenario(initial, args.mesh_angle, args.seed, args.actuation)
+    return simulate(preset.params, profile, duration_s=args.duration, sample_s=args.sample,
+                    scenario=scenario)
 
 
 def write_csv(path: str, result: SimulationResult) -> None:
