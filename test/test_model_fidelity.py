@@ -15,7 +15,7 @@ from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset
 from synchro_ros.model import InitialState, Phase, simulate, StepProfile, Synchronizer
 from synchro_ros.model.invariants import Checker, InvariantError, phase_step_allowed
-from synchro_ros.model.state import E_FRIC, X_SL
+from synchro_ros.model.state import Command, E_FRIC, X_SL
 
 HARD = {'exception', 'not_ended', 'sleeve_travel', 'ledger', 'phase_order',
         'sync_time_missing'}
@@ -200,3 +200,30 @@ def test_blocking_figures_agree_with_the_models_decision(angle, boost):
     rep = res.report
     assert rep is not None
     assert rep['clash'] == (not rep['blocking_condition_holds']), rep['blocking_margin']
+
+
+# ------------------------------------------- two shifts ending within one step (item 10)
+def _pulled_back_model() -> Synchronizer:
+    """Return a model 4 ms into a 70 N shift on the elastic linkage of the defaults."""
+    sync = Synchronizer()
+    sync.step(0.004, Command(knob_force_n=70.0))
+    return sync
+
+
+def test_two_shifts_ending_in_one_step_keep_both_reports() -> None:
+    # Pulled back at -10 N: the sleeve returns to neutral (aborted at 0.061 s), the
+    # linkage's rebound starts a second shift (0.082 s), which also ends in neutral
+    # (0.097 s), all inside one 0.1 s step.
+    result = _pulled_back_model().step(0.1, Command(knob_force_n=-10.0))
+    assert [r['outcome'] for r in result.reports] == ['aborted', 'aborted']
+    first, second = (r['phase_start_s.first_free_fly'] for r in result.reports)
+    assert first < 0.01 < 0.07 < second < 0.104
+    assert result.report is result.reports[-1]
+
+
+@pytest.mark.parametrize('series', [True, False])
+def test_simulate_keeps_the_first_of_two_reports_in_one_sample(series: bool) -> None:
+    profile = StepProfile(-10.0) if series else (lambda t, phase: Command(knob_force_n=-10.0))
+    res = simulate(model=_pulled_back_model(), profile=profile, sample_s=0.1)
+    assert res.report['outcome'] == 'aborted'
+    assert res.report['phase_start_s.first_free_fly'] < 0.01     # the first shift's

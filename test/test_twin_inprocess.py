@@ -387,3 +387,22 @@ def test_a_failing_stepping_thread_ends_the_process_with_status_1() -> None:
     assert proc.returncode == 1, proc.stderr[-2000:]
     assert 'stepping stopped by an error' in proc.stderr
     assert 'RuntimeError: injected model fault' in proc.stderr
+
+
+def test_two_shifts_ending_in_one_publish_step_publish_two_reports(ctx) -> None:
+    # One 0.1 s model step (10 Hz, one substep) in which a pulled-back shift ends in
+    # neutral and the linkage's rebound starts and aborts a second one (issue 10).
+    from synchro_ros.model.state import Command
+    node = make_twin(ctx, start=False, publish_rate_hz=10.0, **{'physics.max_step_s': 0.1})
+    got = []
+    try:
+        node.pub_report.publish = got.append
+        twin = node.state
+        assert twin.substeps == 1
+        twin.sync.step(0.004, Command(knob_force_n=70.0))
+        with twin.lock:
+            assert node._advance(Command(knob_force_n=-10.0))
+        assert len(got) == 2 and all(s.message.startswith('aborted') for s in got)
+        assert twin.shifts == 2
+    finally:
+        node.destroy_node()

@@ -177,8 +177,9 @@ def _run_profile(sync: Synchronizer, profile: Profile, sample_s: float, n_max: i
         n += 1
         record(n, sync.t, sync.y, sync.M, sync.F, *out)
         events.extend(sync.events)
-        if sync.report is not None and report is None:
-            report, end_at = sync.report, sync.t + settle_s
+        if sync.reports and report is None:
+            # The first shift's: a second may end within the same sample.
+            report, end_at = sync.reports[0], sync.t + settle_s
         if sync.status != 'running' or (end_at is not None and sync.t >= end_at):
             break
     return n, report, events, commands
@@ -195,8 +196,8 @@ def _run_series(sync: Synchronizer, profile: Profile, sample_s: float, n_max: in
     while k < n and sync.status == 'running':
         k = sync.advance_samples(sample_s, knob, velocity, k, n, out)
         events.extend(sync.events)
-        if sync.report is not None and report is None:
-            report = sync.report
+        if sync.reports and report is None:
+            report = sync.reports[0]    # the first shift's (a second may end in the sample)
             # Run on to the first sample that ends at or after report + settle_s.
             end_at = sync.t + settle_s
             n = k if sync.t >= end_at else min(n, k + 1 + int(np.searchsorted(

@@ -284,8 +284,8 @@ class TwinNode(Node):
                     f'{event.time_s:.6f} s: {event.from_phase.public_name} -> '
                     f'{event.to_phase.public_name} ({event.reason})')
                 self._publish_phase(event.to_phase)
-            if result.report is not None:
-                self._publish_report(result.report)
+            for report in result.reports:   # two shifts may end within one step
+                self._publish_report(report)
             if result.status != 'running':
                 self.get_logger().error(f'model failed: {result.message}; call ~/reset')
                 break
