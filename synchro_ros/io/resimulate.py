@@ -115,8 +115,7 @@ def resimulate(path: Path, overrides: Optional[dict] = None,
         key = _key(t_end_s)
         if key in wanted:
             states[key] = twin_session.joint_arrays(res.state, res.forces)
-        if res.report is not None:
-            new_reports.append(res.report)
+        new_reports.extend(res.reports)   # every shift that ended in the step, in order
     result.segments = len(configs)
     _compare_joints(result, joints, states)
     _compare_reports(result, reports, new_reports)
