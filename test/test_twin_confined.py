@@ -133,7 +133,7 @@ def test_any_error_starting_a_recording_is_reported_not_raised(ctx, tmp_path,
         assert response.message == 'recording failed: failed to resolve name (injected)'
         assert node.recording.state == 'failed'
         status = node.control.diagnostics().status[1]
-        assert status.name == '/synchro_twin/recording'
+        assert status.name == 'synchro_twin: recording' and status.hardware_id == '/synchro_twin'
         assert status.level == status.ERROR and 'injected' in status.message
         assert stepping_on(node)
     finally:

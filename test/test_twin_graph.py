@@ -106,7 +106,8 @@ class Probe:
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name == f'{self.ns}/synchro_twin':
+            if (status.hardware_id, status.name) == (f'{self.ns}/synchro_twin',
+                                                     'synchro_twin: model'):
                 self.diagnostics.append(status)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:

@@ -22,16 +22,16 @@ def test_unwritable_directory_reports_error_while_the_twin_runs_on(tmp_path):
     statuses = {}
     probe.node.create_subscription(
         DiagnosticArray, '/diagnostics',
-        lambda msg: statuses.update({s.name: s for s in msg.status}), 10)
+        lambda msg: statuses.update({(s.hardware_id, s.name): s for s in msg.status}), 10)
     try:
         probe.wait_ready()
 
         def recording_error():
-            rec = statuses.get('/tf1/synchro_twin/recording')
+            rec = statuses.get(('/tf1/synchro_twin', 'synchro_twin: recording'))
             return rec is not None and rec.level == DiagnosticStatus.ERROR
         assert probe.spin_until(recording_error, 10.0)
         assert probe.spin_until(lambda: probe.diagnostics, 5.0)
-        assert 'a_file' in statuses['/tf1/synchro_twin/recording'].message
+        assert 'a_file' in statuses['/tf1/synchro_twin', 'synchro_twin: recording'].message
         assert probe.diag()['recording'] == 'failed'
         before = len(probe.joints)
         probe.spin_for(1.0)
@@ -70,7 +70,7 @@ def test_disk_full_mid_session_stops_recording_not_the_twin(ctx, tmp_path):
         t_fail = node.state.sync.t
         spin_for(1.0)
         assert node.recording.state == 'failed'
-        status = node.recording.diagnostic_status('/synchro_twin/recording')
+        status = node.recording.diagnostic_status('synchro_twin: recording')
         assert status.level == DiagnosticStatus.ERROR and 'No space' in status.message
         assert node.state.sync.t > t_fail + 0.1 and node.state.sync.status == 'running'
         # What was flushed before the failure is still a readable file (or recoverable).

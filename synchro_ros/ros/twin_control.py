@@ -159,7 +159,12 @@ class TwinControl:
 
     # -- diagnostics ------------------------------------------------------------
     def diagnostics(self) -> DiagnosticArray:
-        """Return the ``/diagnostics`` array: the twin's status and the recording's."""
+        """
+        Return the ``/diagnostics`` array: ``<node>: model`` and ``<node>: recording``.
+
+        Names follow ROS usage (``<node name>: <component>``); the ``hardware_id`` of both
+        is the twin's fully qualified node name, which tells twins in namespaces apart.
+        """
         twin = self._twin
         rtf = twin.meter.factor()
         target = twin.values['real_time_factor']
@@ -191,10 +196,10 @@ class TwinControl:
             'pending_reset': 'true' if twin.pending_reset else 'false',
             'recording': self._recording.state,
         }
-        status = DiagnosticStatus(level=level, name=twin.fqn, message=message,
-                                  hardware_id=twin.fqn,
+        status = DiagnosticStatus(level=level, name=twin.status_name('model'), message=message,
+                                  hardware_id=twin.hardware_id,
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        recording = self._recording.diagnostic_status(f'{twin.fqn}/recording')
+        recording = self._recording.diagnostic_status(twin.status_name('recording'))
         array = DiagnosticArray(status=[status, recording])
         array.header.stamp = stamp(twin.sim_ns)
         return array

@@ -115,7 +115,7 @@ class TwinRecording:
             self._recorder.state == 'recording'
 
     def _fail(self, err: BaseException) -> None:
-        """Stop recording after an error: logged, ERROR in ``<node>/recording``."""
+        """Stop recording after an error: logged, ERROR in ``<node>: recording``."""
         text = str(err).strip().splitlines()
         self._error = f'recording failed: {text[0] if text else type(err).__name__}'
         self._node.get_logger().error(self._error)
@@ -254,10 +254,10 @@ class TwinRecording:
         """
         if self._error:
             return DiagnosticStatus(level=DiagnosticStatus.ERROR, name=name, message=self._error,
-                                    hardware_id=self._twin.fqn)
+                                    hardware_id=self._twin.hardware_id)
         if self._recorder is None:
             return DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message='off',
-                                    hardware_id=self._twin.fqn)
+                                    hardware_id=self._twin.hardware_id)
         return self._recorder.diagnostic_status(name)
 
     def on_start(self, request: Trigger.Request, response: Trigger.Response

@@ -108,6 +108,15 @@ class TwinState:
         self.commands.clear()
         self.pending_reset = False
 
+    def status_name(self, component: str) -> str:
+        """Return a ``/diagnostics`` status name, ``<node name>: <component>`` (ROS usage)."""
+        return f'{self.fqn.rsplit("/", 1)[-1]}: {component}'
+
+    @property
+    def hardware_id(self) -> str:
+        """Return the ``hardware_id`` of the twin's statuses: its fully qualified name."""
+        return self.fqn
+
     def apply_command_limits(self) -> None:
         """Give the command filter the limits and timeout in force."""
         self.commands.max_knob_force_n = self.values['command.max_knob_force_n']
