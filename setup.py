@@ -66,7 +66,8 @@ setup(
     data_files=_data_files(),
     python_requires='>=3.10',
     install_requires=['numpy', 'numba', 'scipy', 'mcap', 'pyyaml'],
-    extras_require={'plot': ['matplotlib']},
+    # live: the Foxglove live view of synchro_twin (foxglove.enabled).
+    extras_require={'plot': ['matplotlib'], 'live': ['foxglove-sdk']},
     zip_safe=True,
     maintainer='synchro_ros maintainers',
     maintainer_email='synchro_ros@example.com',

@@ -25,3 +25,7 @@ synchro_twin:
       topics: [joint_states, phase, shift_report, shift_force, sleeve_velocity, /diagnostics]
       compression: zstd
       max_loss_s: 1.0             # a crash loses at most this much of the session [s]
+    foxglove:
+      enabled: false              # true: live view for Foxglove (needs foxglove-sdk)
+      host: 127.0.0.1             # bind address; 0.0.0.0 serves other machines too
+      port: 8765                  # 0 = any free port (logged)

@@ -37,6 +37,7 @@ from synchro_ros.model.jit import warm_up
 from synchro_ros.ros import qos
 from synchro_ros.ros import twin_core as core
 from synchro_ros.ros import twin_params as tp
+from synchro_ros.ros.live_view import LiveView
 from synchro_ros.ros.twin_control import stamp, TwinControl
 from synchro_ros.ros.twin_params_ros import declare_all, expand_topics, topics_reason
 from synchro_ros.ros.twin_recording import TwinRecording
@@ -76,6 +77,7 @@ class TwinNode(Node):
         self.state.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         self.state.apply_command_limits()
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.live = LiveView(self, self.state)   # tees the publishers when enabled
         self._command = Command()
         self._last_dropped = 0
         self._started = False
@@ -116,6 +118,7 @@ class TwinNode(Node):
             with self.state.lock:
                 self.recording.start()
         warm_up()
+        self.live.start()
         self._loop.start()
 
     @property
@@ -151,16 +154,17 @@ class TwinNode(Node):
         # Every QoS event handler is one more entity the executor scans on each wake-up
         # (500-1000 times a second): go without the default ones (they only log).
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
-        self.pub_joints = self.create_publisher(JointState, 'joint_states', qos.STREAM,
-                                                event_callbacks=quiet)
-        self.pub_phase = self.create_publisher(String, 'phase', qos.LATCHED,
-                                               event_callbacks=quiet)
-        self.pub_report = self.create_publisher(DiagnosticStatus, 'shift_report', qos.LATCHED,
-                                                event_callbacks=quiet)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS,
-                                              event_callbacks=quiet)
-        self.pub_clock = self.create_publisher(ClockMsg, '/clock', qos.CLOCK,
-                                               event_callbacks=quiet) \
+        tee = self.live.tee
+        self.pub_joints = tee(self.create_publisher(JointState, 'joint_states', qos.STREAM,
+                                                    event_callbacks=quiet))
+        self.pub_phase = tee(self.create_publisher(String, 'phase', qos.LATCHED,
+                                                   event_callbacks=quiet))
+        self.pub_report = tee(self.create_publisher(DiagnosticStatus, 'shift_report',
+                                                    qos.LATCHED, event_callbacks=quiet))
+        self.pub_diag = tee(self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                  qos.DIAGNOSTICS, event_callbacks=quiet))
+        self.pub_clock = tee(self.create_publisher(ClockMsg, '/clock', qos.CLOCK,
+                                                   event_callbacks=quiet)) \
             if self.state.values['clock.publish'] else None
 
     def _make_callbacks(self) -> None:
@@ -333,11 +337,12 @@ class TwinNode(Node):
         self.get_logger().info(f'shift {twin.shifts}: {summary}')
 
     def _publish_diagnostics(self) -> None:
-        self.pub_diag.publish(self.control.diagnostics())
+        self.pub_diag.publish(self.live.with_status(self.control.diagnostics()))
 
     def close(self) -> None:
         """Stop stepping and recording (finish the file); call before destroying the node."""
         self._loop.stop()
+        self.live.stop()
         with self.state.lock:
             self.recording.stop()
 

@@ -104,6 +104,13 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               'chunk compression of session files', ('zstd', 'lz4', 'none')),
     NodeParam('recording.max_loss_s', 1.0, 's', 0.01, 3600.0,
               'most recorded data a crash may lose (chunks are flushed at half of it)'),
+    NodeParam('foxglove.enabled', False, '-', None, None,
+              'serve the live view (Foxglove WebSocket; needs the foxglove-sdk package)',
+              applies=START),
+    NodeParam('foxglove.host', '127.0.0.1', '-', None, None,
+              'address the live view binds to (127.0.0.1: this machine only)', applies=START),
+    NodeParam('foxglove.port', 8765, '-', 0, 65535,
+              'TCP port of the live view (0: any free port, logged)', applies=START),
 )
 
 NODE_PARAM_BY_NAME: Dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
@@ -179,6 +186,8 @@ def check_node_value(name: str, value: Any) -> Optional[str]:
         return f'{name} = {value!r} is not an angle (NaN = random)'
     if name in ('recording.directory', 'recording.root') and '\0' in value:
         return f'{name} = {value!r} is not a directory path'
+    if name == 'foxglove.host' and (not value or any(c.isspace() for c in value)):
+        return f'{name} = {value!r} is not a host name or address'
     if name == 'recording.directory' and not value:
         return f'{name} = {value!r} is not a directory path'
     return None
