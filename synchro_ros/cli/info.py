@@ -13,7 +13,7 @@ import sys
 from typing import Dict, List, Optional, Sequence
 
 from synchro_ros.errors import SynchroError
-from synchro_ros.io import session_reader
+from synchro_ros.io import foxglove_layout, session_reader
 
 SHIFT_REPORT_TYPE = 'diagnostic_msgs/msg/DiagnosticStatus'
 LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
@@ -110,16 +110,34 @@ def build_parser() -> argparse.ArgumentParser:
         prog='synchro_info',
         description='Summarise an MCAP session: topics, types, counts, duration, '
                     'compression and, for synchro sessions, each shift with its report.')
-    parser.add_argument('file', help='MCAP file')
+    parser.add_argument('file', nargs='?', help='MCAP file')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--recover', metavar='OUT',
                         help='write a complete file OUT from what a killed recorder left')
+    parser.add_argument('--foxglove-layout', metavar='NS', help='print the Foxglove layout '
+                        'of a twin in namespace NS (/ for the root) instead; see --out')
+    parser.add_argument('--out', metavar='FILE', help='write the layout to FILE instead')
     return parser
+
+
+def _layout(namespace: str, out: Optional[str]) -> int:
+    try:
+        text = foxglove_layout.write(namespace, out)
+    except SynchroError as exc:
+        print(f'synchro_info: {exc}', file=sys.stderr)
+        return 2
+    print(f'wrote {out}' if out else text, end='\n' if out else '')
+    return 0
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_info``; return the exit status."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.foxglove_layout is None and args.file is None:
+        parser.error('the following arguments are required: file')
+    if args.foxglove_layout is not None:
+        return _layout(args.foxglove_layout, args.out)
     try:
         if args.recover:
             report = session_reader.recover(Path(args.file), Path(args.recover))
