@@ -1,0 +1,172 @@
+"""
+Benchmark the twin's live view (Foxglove WebSocket server): CPU at 1 kHz, with and without.
+
+Prints the CPU share of one core of ``synchro_twin`` at ``publish_rate_hz:=1000`` in three
+variants, interleaved ``--rounds`` times (each run a fresh twin process, measured over
+``--window`` s after ``--warmup`` s):
+
+- ``off``: ``foxglove.enabled`` false (the default);
+- ``idle``: the server running, no client;
+- ``client``: the server and one client (another process speaking the Foxglove WebSocket
+  protocol with ``websockets``) subscribed to every channel; the messages it received
+  per second are printed too.
+
+Ratios are against ``off`` (goal: ``client`` at most +30 %). No ROS subscriber runs, so
+the figures isolate the live view. The machine load is printed with the figures.
+
+Run: ``AMENT_PREFIX_PATH=.venv ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=86
+.venv/bin/python benchmarks/bench_live_view.py [--rounds 3] [--window 15]``.
+"""
+
+import argparse
+import asyncio
+import json
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from typing import Dict, List
+
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
+
+
+def start(cmd: List[str], stdout: int = subprocess.DEVNULL) -> subprocess.Popen:
+    """Start a child in its own process group (the package from this source tree)."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [REPO_ROOT, env.get('PYTHONPATH')]))
+    return subprocess.Popen(cmd, env=env, start_new_session=True, cwd=REPO_ROOT,
+                            stdout=stdout, stderr=subprocess.DEVNULL, text=True)
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """SIGINT, then SIGKILL."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def cpu_s(pid: int) -> float:
+    """Return user + system CPU seconds of a process (Linux /proc)."""
+    with open(f'/proc/{pid}/stat') as stat:
+        fields = stat.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def free_port() -> int:
+    """Return a TCP port free on 127.0.0.1 now."""
+    with socket.socket() as sock:
+        sock.bind(('127.0.0.1', 0))
+        return sock.getsockname()[1]
+
+
+async def _client(port: int, seconds: float) -> Dict[str, int]:
+    import websockets
+    deadline = time.monotonic() + 60.0
+    while True:
+        try:
+            ws = await websockets.connect(f'ws://127.0.0.1:{port}', subprotocols=SUBPROTOCOLS)
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            await asyncio.sleep(0.2)
+    counts: Dict[str, int] = {'messages': 0}
+    end = None
+    async with ws:
+        while end is None or time.monotonic() < end:
+            try:
+                frame = await asyncio.wait_for(ws.recv(), 1.0)
+            except asyncio.TimeoutError:
+                continue
+            if isinstance(frame, str):
+                op = json.loads(frame)
+                if op['op'] == 'advertise':
+                    subs = [{'id': c['id'], 'channelId': c['id']} for c in op['channels']]
+                    await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
+                    end = time.monotonic() + seconds
+            else:
+                counts['messages'] += 1
+    return counts
+
+
+def client_main(port: int, seconds: float) -> int:
+    """Run one client for ``seconds`` after subscribing; print its message count."""
+    print(json.dumps(asyncio.run(_client(port, seconds))), flush=True)
+    return 0
+
+
+def run(variant: str, warmup_s: float, window_s: float) -> Dict[str, float]:
+    """Run one twin at 1 kHz in ``variant``; return its CPU share and the client's rate."""
+    port = free_port()
+    params = ['publish_rate_hz:=1000.0', f'foxglove.enabled:={str(variant != "off").lower()}',
+              f'foxglove.port:={port}']
+    cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
+           '-r', f'__ns:=/bench_live_{variant}']
+    for p in params:
+        cmd += ['-p', p]
+    twin = start(cmd)
+    client = None
+    try:
+        if variant == 'client':
+            client = start([sys.executable, os.path.abspath(__file__), '--client', str(port),
+                            str(warmup_s + window_s + 2.0)], stdout=subprocess.PIPE)
+        time.sleep(warmup_s)
+        c0, w0 = cpu_s(twin.pid), time.perf_counter()
+        time.sleep(window_s)
+        c1, w1 = cpu_s(twin.pid), time.perf_counter()
+        if twin.poll() is not None:
+            raise RuntimeError(f'the twin ({variant}) exited with {twin.returncode}')
+        rate = 0.0
+        if client is not None:
+            out, _ = client.communicate(timeout=window_s + 60.0)
+            rate = json.loads(out)['messages'] / (warmup_s + window_s + 2.0)
+    finally:
+        if client is not None:
+            stop(client)
+        stop(twin)
+    return {'cpu': (c1 - c0) / (w1 - w0), 'rate': rate}
+
+
+def main() -> int:
+    """Run the interleaved rounds and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--window', type=float, default=15.0)
+    parser.add_argument('--warmup', type=float, default=6.0)
+    parser.add_argument('--client', nargs=2, metavar=('PORT', 'SECONDS'),
+                        help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.client:
+        return client_main(int(args.client[0]), float(args.client[1]))
+    print(f'load before: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} '
+          f'{os.getloadavg()[2]:.2f} ({os.cpu_count()} cores)')
+    results: Dict[str, List[Dict[str, float]]] = {'off': [], 'idle': [], 'client': []}
+    for k in range(args.rounds):
+        for variant in results:
+            r = run(variant, args.warmup, args.window)
+            results[variant].append(r)
+            print(f'round {k + 1} {variant:6s}: CPU {r["cpu"] * 100:5.1f} % of a core'
+                  + (f', client received {r["rate"]:.0f} msg/s' if variant == 'client'
+                     else ''), flush=True)
+    base = statistics.mean(r['cpu'] for r in results['off'])
+    print(f'\n1 kHz twin, {args.rounds} interleaved rounds x {args.window:g} s:')
+    for variant, runs in results.items():
+        cpu = statistics.mean(r['cpu'] for r in runs)
+        print(f'  {variant:6s}: CPU {cpu * 100:5.1f} % (runs: '
+              + ', '.join(f'{r["cpu"] * 100:.1f}' for r in runs)
+              + f'), ratio to off {cpu / base:.3f} ({(cpu / base - 1) * 100:+.1f} %)')
+    print(f'load after: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} '
+          f'{os.getloadavg()[2]:.2f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
