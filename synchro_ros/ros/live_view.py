@@ -16,6 +16,7 @@ twin: it is logged once and shows as ERROR in ``/diagnostics`` (``<node>: live v
 the twin goes on publishing on the ROS graph.
 """
 
+import os
 from typing import Any, Dict, Optional, Set
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -38,6 +39,10 @@ def load_sdk() -> Any:
     :return: the ``foxglove`` module.
     :raises ConfigError: when it is not installed (:data:`MISSING_SDK`).
     """
+    # One worker thread for the SDK's tokio runtime (its default: one per core) saves
+    # about a quarter of the server's CPU per message at 1 kHz: fewer cross-thread
+    # wake-ups. Read when the SDK starts its runtime; a value set by the user wins.
+    os.environ.setdefault('TOKIO_WORKER_THREADS', '1')
     try:
         import foxglove
         foxglove.start_server   # noqa: B018 - an unrelated 'foxglove' package has none
@@ -166,7 +171,7 @@ class LiveView:
             if self._server is None or not channel.has_sinks():
                 return
             data = msg if isinstance(msg, bytes) else serialize_message(msg)
-            channel.log(data, log_time=self._state.log_clock())
+            channel.base.log(data, self._state.log_clock(), None)   # bytes: no wrapper checks
             self.sent += 1
         except Exception as err:  # noqa: B902 - a live-view error never stops the twin
             self._fail(err)
