@@ -11,11 +11,14 @@ variants, interleaved ``--rounds`` times (each run a fresh twin process, measure
   protocol with ``websockets``) subscribed to every channel; the messages it received
   per second are printed too.
 
-Ratios are against ``off`` (goal: ``client`` at most +30 %). No ROS subscriber runs, so
-the figures isolate the live view. The machine load is printed with the figures.
+Ratios are against ``off`` (goal: ``client`` at most +30 %). By default no ROS subscriber
+runs, which isolates the live view against the smallest base (publishing to nobody);
+``--ros-probe`` adds, in every variant, a subscriber to ``joint_states`` in another
+process (raw CDR, as ``bench_twin.py``'s probe), the usual situation of a twin with a
+consumer on the graph. The machine load is printed with the figures.
 
 Run: ``AMENT_PREFIX_PATH=.venv ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=86
-.venv/bin/python benchmarks/bench_live_view.py [--rounds 3] [--window 15]``.
+.venv/bin/python benchmarks/bench_live_view.py [--rounds 3] [--window 15] [--ros-probe]``.
 """
 
 import argparse
@@ -103,7 +106,29 @@ def client_main(port: int, seconds: float) -> int:
     return 0
 
 
-def run(variant: str, warmup_s: float, window_s: float) -> Dict[str, float]:
+def probe_main(topic: str, seconds: float) -> int:
+    """Subscribe to ``topic`` (raw CDR) for ``seconds``; print the message count."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = rclpy.create_node('bench_live_probe')
+    count = [0]
+    node.create_subscription(JointState, topic, lambda _: count.__setitem__(0, count[0] + 1),
+                             100, raw=True)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.1)
+    print(json.dumps({'messages': count[0]}), flush=True)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def run(variant: str, warmup_s: float, window_s: float, ros_probe: bool) -> Dict[str, float]:
     """Run one twin at 1 kHz in ``variant``; return its CPU share and the client's rate."""
     port = free_port()
     params = ['publish_rate_hz:=1000.0', f'foxglove.enabled:={str(variant != "off").lower()}',
@@ -113,8 +138,12 @@ def run(variant: str, warmup_s: float, window_s: float) -> Dict[str, float]:
     for p in params:
         cmd += ['-p', p]
     twin = start(cmd)
-    client = None
+    client = probe = None
     try:
+        if ros_probe:
+            probe = start([sys.executable, os.path.abspath(__file__), '--ros-probe-run',
+                           f'/bench_live_{variant}/joint_states', str(warmup_s + window_s)],
+                          stdout=subprocess.PIPE)
         if variant == 'client':
             client = start([sys.executable, os.path.abspath(__file__), '--client', str(port),
                             str(warmup_s + window_s + 2.0)], stdout=subprocess.PIPE)
@@ -128,9 +157,12 @@ def run(variant: str, warmup_s: float, window_s: float) -> Dict[str, float]:
         if client is not None:
             out, _ = client.communicate(timeout=window_s + 60.0)
             rate = json.loads(out)['messages'] / (warmup_s + window_s + 2.0)
+        if probe is not None:
+            probe.communicate(timeout=60.0)
     finally:
-        if client is not None:
-            stop(client)
+        for child in (client, probe):
+            if child is not None:
+                stop(child)
         stop(twin)
     return {'cpu': (c1 - c0) / (w1 - w0), 'rate': rate}
 
@@ -141,23 +173,30 @@ def main() -> int:
     parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--window', type=float, default=15.0)
     parser.add_argument('--warmup', type=float, default=6.0)
+    parser.add_argument('--ros-probe', action='store_true',
+                        help='a ROS subscriber on joint_states in every variant')
     parser.add_argument('--client', nargs=2, metavar=('PORT', 'SECONDS'),
+                        help=argparse.SUPPRESS)
+    parser.add_argument('--ros-probe-run', nargs=2, metavar=('TOPIC', 'SECONDS'),
                         help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.client:
         return client_main(int(args.client[0]), float(args.client[1]))
+    if args.ros_probe_run:
+        return probe_main(args.ros_probe_run[0], float(args.ros_probe_run[1]))
     print(f'load before: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} '
           f'{os.getloadavg()[2]:.2f} ({os.cpu_count()} cores)')
     results: Dict[str, List[Dict[str, float]]] = {'off': [], 'idle': [], 'client': []}
     for k in range(args.rounds):
         for variant in results:
-            r = run(variant, args.warmup, args.window)
+            r = run(variant, args.warmup, args.window, args.ros_probe)
             results[variant].append(r)
             print(f'round {k + 1} {variant:6s}: CPU {r["cpu"] * 100:5.1f} % of a core'
                   + (f', client received {r["rate"]:.0f} msg/s' if variant == 'client'
                      else ''), flush=True)
     base = statistics.mean(r['cpu'] for r in results['off'])
-    print(f'\n1 kHz twin, {args.rounds} interleaved rounds x {args.window:g} s:')
+    print(f'\n1 kHz twin, {args.rounds} interleaved rounds x {args.window:g} s, '
+          + ('a ROS subscriber on joint_states:' if args.ros_probe else 'no ROS subscriber:'))
     for variant, runs in results.items():
         cpu = statistics.mean(r['cpu'] for r in runs)
         print(f'  {variant:6s}: CPU {cpu * 100:5.1f} % (runs: '

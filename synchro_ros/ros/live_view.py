@@ -183,13 +183,14 @@ class LiveView:
             try:
                 self._channels[topic].log(data, log_time=self._state.log_clock())
             except Exception as err:  # noqa: B902 - a live-view error never stops the twin
-                self._fail(err)
+                self._fail(err, stop=False)     # in a server callback: no stop() from here
 
-    def _fail(self, err: BaseException) -> None:
+    def _fail(self, err: BaseException, stop: bool = True) -> None:
         text = str(err).strip().splitlines()
         self.error = f'live view failed: {text[0] if text else type(err).__name__}'
         self._node.get_logger().error(self.error)
-        self.stop()
+        if stop:
+            self.stop()
 
     def stop(self) -> None:
         """Stop serving (idempotent); never raises."""
