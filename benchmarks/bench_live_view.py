@@ -11,6 +11,9 @@ variants, interleaved ``--rounds`` times (each run a fresh twin process, measure
   protocol with ``websockets``) subscribed to every channel; the messages it received
   per second are printed too.
 
+With ``--max-rate HZ`` a fourth variant, ``capped``, is the client with
+``foxglove.max_rate_hz:=HZ``.
+
 Ratios are against ``off`` (goal: ``client`` at most +30 %). By default no ROS subscriber
 runs, which isolates the live view against the smallest base (publishing to nobody);
 ``--ros-probe`` adds, in every variant, a subscriber to ``joint_states`` in another
@@ -128,11 +131,12 @@ def probe_main(topic: str, seconds: float) -> int:
     return 0
 
 
-def run(variant: str, warmup_s: float, window_s: float, ros_probe: bool) -> Dict[str, float]:
+def run(variant: str, warmup_s: float, window_s: float, ros_probe: bool,
+        max_rate_hz: float = 0.0) -> Dict[str, float]:
     """Run one twin at 1 kHz in ``variant``; return its CPU share and the client's rate."""
     port = free_port()
     params = ['publish_rate_hz:=1000.0', f'foxglove.enabled:={str(variant != "off").lower()}',
-              f'foxglove.port:={port}']
+              f'foxglove.port:={port}', f'foxglove.max_rate_hz:={max_rate_hz}']
     cmd = [sys.executable, '-m', 'synchro_ros.ros.twin_node', '--ros-args',
            '-r', f'__ns:=/bench_live_{variant}']
     for p in params:
@@ -144,7 +148,7 @@ def run(variant: str, warmup_s: float, window_s: float, ros_probe: bool) -> Dict
             probe = start([sys.executable, os.path.abspath(__file__), '--ros-probe-run',
                            f'/bench_live_{variant}/joint_states', str(warmup_s + window_s)],
                           stdout=subprocess.PIPE)
-        if variant == 'client':
+        if variant in ('client', 'capped'):
             client = start([sys.executable, os.path.abspath(__file__), '--client', str(port),
                             str(warmup_s + window_s + 2.0)], stdout=subprocess.PIPE)
         time.sleep(warmup_s)
@@ -173,6 +177,8 @@ def main() -> int:
     parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--window', type=float, default=15.0)
     parser.add_argument('--warmup', type=float, default=6.0)
+    parser.add_argument('--max-rate', type=float, default=0.0, metavar='HZ',
+                        help='add the variant capped: the client with foxglove.max_rate_hz')
     parser.add_argument('--ros-probe', action='store_true',
                         help='a ROS subscriber on joint_states in every variant')
     parser.add_argument('--client', nargs=2, metavar=('PORT', 'SECONDS'),
@@ -187,13 +193,16 @@ def main() -> int:
     print(f'load before: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} '
           f'{os.getloadavg()[2]:.2f} ({os.cpu_count()} cores)')
     results: Dict[str, List[Dict[str, float]]] = {'off': [], 'idle': [], 'client': []}
+    if args.max_rate > 0:
+        results['capped'] = []
     for k in range(args.rounds):
         for variant in results:
-            r = run(variant, args.warmup, args.window, args.ros_probe)
+            r = run(variant, args.warmup, args.window, args.ros_probe,
+                    args.max_rate if variant == 'capped' else 0.0)
             results[variant].append(r)
             print(f'round {k + 1} {variant:6s}: CPU {r["cpu"] * 100:5.1f} % of a core'
-                  + (f', client received {r["rate"]:.0f} msg/s' if variant == 'client'
-                     else ''), flush=True)
+                  + (f', client received {r["rate"]:.0f} msg/s' if r['rate'] else ''),
+                  flush=True)
     base = statistics.mean(r['cpu'] for r in results['off'])
     print(f'\n1 kHz twin, {args.rounds} interleaved rounds x {args.window:g} s, '
           + ('a ROS subscriber on joint_states:' if args.ros_probe else 'no ROS subscriber:'))

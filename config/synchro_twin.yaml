@@ -29,3 +29,4 @@ synchro_twin:
       enabled: false              # true: live view for Foxglove (needs foxglove-sdk)
       host: 127.0.0.1             # bind address; 0.0.0.0 serves other machines too
       port: 8765                  # 0 = any free port (logged)
+      max_rate_hz: 0.0            # per channel; 0 = every message

@@ -176,3 +176,25 @@ def test_disabled_view_leaves_the_publishers_as_they_are(ctx) -> None:
         assert array.status == []
     finally:
         node.destroy_node()
+
+
+def test_max_rate_thins_the_stream_and_keeps_latched_topics(ctx) -> None:
+    from synchro_ros.ros.twin_node import TwinNode
+    params = [Parameter('foxglove.enabled', value=True), Parameter('foxglove.port', value=0),
+              Parameter('foxglove.max_rate_hz', value=50.0),
+              Parameter('publish_rate_hz', value=500.0)]
+    node = TwinNode(context=ctx, namespace='/fxrate', parameter_overrides=params)
+    try:
+        node.start()
+        _, got = asyncio.run(_client(node.live.port, {'/fxrate/joint_states': 12,
+                                                      '/fxrate/phase': 1}))
+    finally:
+        node.close()
+        node.destroy_node()
+    stamps = [cdr.decode_joint_state(data)[0] for _, data in got['/fxrate/joint_states']]
+    gaps_s = [(b - a) * 1e-9 for a, b in zip(stamps, stamps[1:])]
+    # 500 Hz thinned to 50 Hz: one message in about ten (simulated 20 ms apart; a late
+    # tick may bring a step or two early or late).
+    assert all(0.014 <= gap <= 0.1 for gap in gaps_s), gaps_s
+    assert 0.016 <= sum(gaps_s) / len(gaps_s) <= 0.03, gaps_s
+    assert cdr.decode_string(got['/fxrate/phase'][0][1]) == 'neutral'

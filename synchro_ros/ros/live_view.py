@@ -7,7 +7,8 @@ optional dependency: ``pip install 'synchro_ros[live]'``) on ``foxglove.host`` (
 publishes is one channel, named as the ROS topic, with its ``ros2msg`` schema (the text
 rosbag2 stores, :mod:`synchro_ros.io.msg_schema`), encoding ``cdr`` and the very CDR bytes
 of the ROS publication. The node wraps its publishers with :meth:`LiveView.tee`; nothing is
-serialized for the live view while no client subscribes to the channel. A latched topic
+serialized for the live view while no client subscribes to the channel, and
+``foxglove.max_rate_hz`` (0: no limit) thins each channel's stream. A latched topic
 (``phase``, ``shift_report``) behaves as it does on the ROS graph: a client that subscribes
 gets its last message at once.
 
@@ -17,6 +18,7 @@ the twin goes on publishing on the ROS graph.
 """
 
 import os
+import time
 from typing import Any, Dict, Optional, Set
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -110,6 +112,9 @@ class LiveView:
         self._latched: Set[str] = set()           # topics whose last message is kept
         self._latest: Dict[str, bytes] = {}
         self._listener = _Listener(self)
+        rate = values['foxglove.max_rate_hz']
+        self._gap_ns = round(1e9 / rate) if rate > 0 else 0   # foxglove.max_rate_hz
+        self._due_ns: Dict[str, int] = {}
         self._server: Optional[Any] = None
         self.error = ''
         self.sent = 0
@@ -168,13 +173,24 @@ class LiveView:
             if latched:
                 msg = self._latest[topic] = msg if isinstance(msg, bytes) \
                     else serialize_message(msg)
-            if self._server is None or not channel.has_sinks():
+            if self._server is None or not channel.has_sinks() or \
+                    (self._gap_ns and not latched and self._held(topic)):
                 return
             data = msg if isinstance(msg, bytes) else serialize_message(msg)
             channel.base.log(data, self._state.log_clock(), None)   # bytes: no wrapper checks
             self.sent += 1
         except Exception as err:  # noqa: B902 - a live-view error never stops the twin
             self._fail(err)
+
+    def _held(self, topic: str) -> bool:
+        """Return True if ``topic``'s next message is not due yet (``max_rate_hz``)."""
+        now, due = time.monotonic_ns(), self._due_ns.get(topic)
+        if due is not None and now < due:
+            return True
+        # On a grid of the gap while the messages keep up with it, else from now.
+        self._due_ns[topic] = now + self._gap_ns if due is None or now - due >= self._gap_ns \
+            else due + self._gap_ns
+        return False
 
     def send_latched(self, topic: str) -> None:
         """Send the last message of a latched topic again (a client subscribed to it)."""

@@ -111,6 +111,9 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               'address the live view binds to (127.0.0.1: this machine only)', applies=START),
     NodeParam('foxglove.port', 8765, '-', 0, 65535,
               'TCP port of the live view (0: any free port, logged)', applies=START),
+    NodeParam('foxglove.max_rate_hz', 0.0, 'Hz', 0.0, 2000.0,
+              'most messages a second the live view sends per channel (latched topics: '
+              'all); 0 = every message', applies=START),
 )
 
 NODE_PARAM_BY_NAME: Dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
