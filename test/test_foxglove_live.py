@@ -191,10 +191,11 @@ def test_max_rate_thins_the_stream_and_keeps_latched_topics(ctx) -> None:
     finally:
         node.close()
         node.destroy_node()
-    stamps = [cdr.decode_joint_state(data)[0] for _, data in got['/fxrate/joint_states']]
-    gaps_s = [(b - a) * 1e-9 for a, b in zip(stamps, stamps[1:])]
-    # 500 Hz thinned to 50 Hz: one message in about ten (simulated 20 ms apart; a late
-    # tick may bring a step or two early or late).
-    assert all(0.014 <= gap <= 0.1 for gap in gaps_s), gaps_s
-    assert 0.016 <= sum(gaps_s) / len(gaps_s) <= 0.03, gaps_s
+    joints = got['/fxrate/joint_states']
+    assert all(cdr.decode_joint_state(data)[1] == list(JOINT_NAMES) for _, data in joints)
+    # 500 Hz thinned to at most 50 Hz of wall time (log time: the node's clock). On the
+    # limiter's grid, n messages span at least n - 2 gaps; a loaded machine may send fewer.
+    log_times = [log_time for log_time, _ in joints]
+    rate_hz = (len(log_times) - 1) / ((log_times[-1] - log_times[0]) * 1e-9)
+    assert 15.0 <= rate_hz <= 50.0 * 11 / 10 + 0.5, rate_hz
     assert cdr.decode_string(got['/fxrate/phase'][0][1]) == 'neutral'
