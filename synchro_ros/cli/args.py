@@ -17,6 +17,7 @@ from synchro_ros.console import Parser  # noqa: F401 - the one parser class
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset, Preset
 from synchro_ros.model import InitialState
+from synchro_ros.model.state import MAX_SPEED_RAD_S
 
 
 def add_shift_options(ap: argparse.ArgumentParser) -> None:
@@ -131,6 +132,7 @@ def _initial(preset: Preset, args: argparse.Namespace) -> InitialState:
     w_in = ini.input_speed_rad_s if args.input_speed is None else args.input_speed
     w_out = ini.output_speed_rad_s if args.output_speed is None else args.output_speed
     for name, value in (('--input-speed', w_in), ('--output-speed', w_out)):
-        if not math.isfinite(value) or abs(value) > 5000.0:
-            raise ConfigError(f'{name} = {value} rad/s is out of range [-5000, 5000]')
+        if not math.isfinite(value) or abs(value) > MAX_SPEED_RAD_S:
+            raise ConfigError(f'{name} = {value} rad/s is out of range '
+                              f'[-{MAX_SPEED_RAD_S:g}, {MAX_SPEED_RAD_S:g}]')
     return InitialState(w_in, w_out)

@@ -26,8 +26,8 @@ from synchro_ros.errors import ConfigError, one_line, SessionFileError, short_re
 from synchro_ros.io import cdr
 from synchro_ros.io.qos_yaml import QosProfile, to_yaml
 from synchro_ros.model import InitialState, mesh_angle, SynchroParams
-from synchro_ros.model.state import (PHI_SR, TH_D, TH_G, TH_O, V_SL, W_D, W_G, W_O, W_SR,
-                                     X_SL)
+from synchro_ros.model.state import (MAX_SPEED_RAD_S, PHI_SR, TH_D, TH_G, TH_O, V_SL, W_D,
+                                     W_G, W_O, W_SR, X_SL)
 
 JOINT_NAMES = ('clutch_gear', 'synchro_ring', 'sleeve', 'output_shaft', 'driveline')
 CONFIG_TYPE = 'std_msgs/msg/String'
@@ -102,7 +102,6 @@ def encode_config(params: SynchroParams, initial: InitialState,
 
 MIN_STEP_S = 1e-7        # the shortest step a command record may ask for
 MAX_STEP_S = 1.0
-SPEED_LIMIT_RAD_S = 5000.0
 ACTUATION_MODES = ('force', 'velocity')
 
 
@@ -136,9 +135,9 @@ def decode_config(data: bytes) -> Dict[str, Any]:
     ini = doc['initial']
     doc['initial_state'] = InitialState(
         _number(ini.get('input_speed_rad_s'), 'initial.input_speed_rad_s',
-                -SPEED_LIMIT_RAD_S, SPEED_LIMIT_RAD_S),
+                -MAX_SPEED_RAD_S, MAX_SPEED_RAD_S),
         _number(ini.get('output_speed_rad_s'), 'initial.output_speed_rad_s',
-                -SPEED_LIMIT_RAD_S, SPEED_LIMIT_RAD_S))
+                -MAX_SPEED_RAD_S, MAX_SPEED_RAD_S))
     mesh = doc.get('mesh_angle_rad')
     doc['mesh_angle_rad'] = None if mesh is None else _number(mesh, 'mesh_angle_rad')
     seed = doc.get('seed', 0)

@@ -67,6 +67,10 @@ class Command:
     sleeve_velocity_m_s: float = 0.0
 
 
+# The largest shaft speed any path accepts at reset (offline, batches, the twin, sessions).
+MAX_SPEED_RAD_S = 5000.0
+
+
 @dataclass(frozen=True)
 class InitialState:
     """Speeds at reset (the sleeve starts in neutral, at rest)."""

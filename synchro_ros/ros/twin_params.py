@@ -17,6 +17,7 @@ from typing import Any, Dict, Iterable, Mapping, Optional, Tuple
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_yaml
 from synchro_ros.model import InitialState, param_specs, ParamSpec, SynchroParams
+from synchro_ros.model.state import MAX_SPEED_RAD_S
 
 # When a change made at run time takes effect.
 NOW, RESET, START = 'now', 'at the next reset', 'at start only'
@@ -57,9 +58,9 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
     NodeParam('preset', 'passenger_car', '-', None, None,
               'model preset: passenger_car, heavy_truck or a path to a model YAML',
               applies=START),
-    NodeParam('initial.input_speed_rad_s', 300.0, 'rad/s', -2000.0, 2000.0,
+    NodeParam('initial.input_speed_rad_s', 300.0, 'rad/s', -MAX_SPEED_RAD_S, MAX_SPEED_RAD_S,
               'clutch gear speed at reset', applies=RESET),
-    NodeParam('initial.output_speed_rad_s', 210.0, 'rad/s', -2000.0, 2000.0,
+    NodeParam('initial.output_speed_rad_s', 210.0, 'rad/s', -MAX_SPEED_RAD_S, MAX_SPEED_RAD_S,
               'output shaft speed at reset', applies=RESET),
     NodeParam('publish_rate_hz', 500.0, 'Hz', 1.0, 2000.0,
               'joint_states rate and stepping period (simulation time)'),

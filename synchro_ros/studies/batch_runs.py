@@ -19,6 +19,7 @@ from synchro_ros.model import (InitialState, make_profile, param_specs, Scenario
                                SynchroParams)
 from synchro_ros.model import mesh_angle
 from synchro_ros.model.mesh_angle import dog_pitch_rad
+from synchro_ros.model.state import MAX_SPEED_RAD_S
 from synchro_ros.studies.batch_output import (  # noqa: F401 - the outputs, re-exported
     column_names, ProgressBar, records, Report, STAT_NAMES, summarize, to_json, write_csv)
 
@@ -166,9 +167,9 @@ def apply_value(base: BaseRun, key: str, value: Any) -> Dict[str, Any]:
                 'delta_omega': ini.output_speed_rad_s + number}.get(key, ini.input_speed_rad_s)
         w_out = number if key == 'output_speed' else ini.output_speed_rad_s
         for name, speed in (('input speed', w_in), ('output speed', w_out)):
-            if abs(speed) > 5000.0:
+            if abs(speed) > MAX_SPEED_RAD_S:
                 raise ConfigError(f'{key} = {value} gives {name} {speed} rad/s, out of range '
-                                  '[-5000, 5000]')
+                                  f'[-{MAX_SPEED_RAD_S:g}, {MAX_SPEED_RAD_S:g}]')
         out['initial'] = InitialState(w_in, w_out, ini.ring_temperature_k)
     return out
 
