@@ -19,7 +19,7 @@ from synchro_ros.io import cdr, topic_qos, twin_session
 from synchro_ros.io.session_writer import session_metadata, WriterConfig
 from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.session_recorder import SessionRecorder
-from synchro_ros.ros.twin_state import mesh_angle, TwinState
+from synchro_ros.ros.twin_state import scenario, TwinState
 
 
 def _guarded(note: Callable) -> Callable:
@@ -68,7 +68,8 @@ class TwinRecording:
             twin.model_params.to_mapping(),
             {'initial.input_speed_rad_s': twin.initial.input_speed_rad_s,
              'initial.output_speed_rad_s': twin.initial.output_speed_rad_s},
-            {'mesh_angle_rad': mesh_angle(values), 'seed': values['seed']},
+            {'mesh_angle_rad': scenario(values, twin.initial).mesh_angle_rad,
+             'seed': values['seed']},
             extra={'preset': values['preset'],
                    'actuation.mode': values['actuation.mode'],
                    'publish_rate_hz': values['publish_rate_hz'],
@@ -134,7 +135,8 @@ class TwinRecording:
         twin = self._twin
         self._run = None      # the next step starts a new command record
         self._write(self._config_topic, twin_session.encode_config(
-            twin.model_params, twin.initial, mesh_angle(twin.values), twin.values['seed'],
+            twin.model_params, twin.initial,
+            scenario(twin.values, twin.initial).mesh_angle_rad, twin.values['seed'],
             twin.values['actuation.mode'], twin.model_epoch_ns * 1e-9))
 
     @_guarded

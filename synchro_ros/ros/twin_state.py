@@ -8,24 +8,23 @@ write one :class:`TwinState`, always under its :attr:`TwinState.lock`.
 """
 
 from dataclasses import dataclass, field
-import math
 from typing import Any, Dict, Mapping, Optional, Tuple
 
 from synchro_ros.errors import ConfigError
-from synchro_ros.model import InitialState, Synchronizer, SynchroParams
+from synchro_ros.model import InitialState, Scenario, Synchronizer, SynchroParams
 from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.twin_core import CommandFilter, RateMeter, RealTimeScheduler
 from synchro_ros.ros.twin_guard import HandOffLock, SaneClock
 
 
-def mesh_angle(values: Mapping[str, Any]) -> Optional[float]:
+def scenario(values: Mapping[str, Any], initial: InitialState) -> Scenario:
     """
-    Return the configured mesh angle [rad], None for random (NaN).
+    Return the scenario the parameter values describe (mesh angle NaN: drawn from the seed).
 
-    :param values: parameter values with ``mesh_angle_rad``.
+    :param values: parameter values with ``mesh_angle_rad``, ``seed``, ``actuation.mode``.
+    :param initial: the initial speeds.
     """
-    mesh = values['mesh_angle_rad']
-    return None if math.isnan(mesh) else mesh
+    return Scenario(initial, values['mesh_angle_rad'], values['seed'], values['actuation.mode'])
 
 
 def new_model(values: Mapping[str, Any]) -> Tuple[SynchroParams, InitialState, Synchronizer]:
@@ -38,8 +37,7 @@ def new_model(values: Mapping[str, Any]) -> Tuple[SynchroParams, InitialState, S
     """
     model_params, initial = tp.build_model(values)
     try:
-        sync = Synchronizer(model_params, initial, mesh_angle(values), values['seed'],
-                            values['actuation.mode'])
+        sync = scenario(values, initial).model(model_params)
     except ConfigError as err:
         raise ConfigError(f'parameter {err}') from None
     return model_params, initial, sync
