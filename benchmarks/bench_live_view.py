@@ -28,13 +28,14 @@ import argparse
 import asyncio
 import json
 import os
-import signal
 import socket
 import statistics
 import subprocess
 import sys
 import time
 from typing import Dict, List
+
+from bench_twin import cpu_s, stop   # the same process helpers (benchmarks/ is on sys.path)
 
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
@@ -46,24 +47,6 @@ def start(cmd: List[str], stdout: int = subprocess.DEVNULL) -> subprocess.Popen:
     env['PYTHONPATH'] = os.pathsep.join(filter(None, [REPO_ROOT, env.get('PYTHONPATH')]))
     return subprocess.Popen(cmd, env=env, start_new_session=True, cwd=REPO_ROOT,
                             stdout=stdout, stderr=subprocess.DEVNULL, text=True)
-
-
-def stop(proc: subprocess.Popen) -> None:
-    """SIGINT, then SIGKILL."""
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-
-
-def cpu_s(pid: int) -> float:
-    """Return user + system CPU seconds of a process (Linux /proc)."""
-    with open(f'/proc/{pid}/stat') as stat:
-        fields = stat.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def free_port() -> int:
