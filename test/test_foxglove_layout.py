@@ -1,6 +1,8 @@
 """The Foxglove layout generator and ``synchro_info --foxglove-layout NS``."""
 
+import ast
 import json
+import os
 import pathlib
 
 import pytest
@@ -78,3 +80,39 @@ def test_an_unwritable_out_file_is_one_line_and_exit_2(tmp_path, capsys) -> None
     assert info.main(['--foxglove-layout', '/', '--out', str(tmp_path / 'no' / 'x.json')]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('synchro_info: cannot write ')
+
+
+def test_foxglove_layout_shows_the_twin_topics():
+    doc = json.loads(SHIPPED.read_text(encoding='utf-8'))
+    kinds = {key.split('!')[0] for key in doc['configById']}
+    assert {'Plot', 'StateTransitions', 'DiagnosticSummary', 'RawMessages'} <= kinds
+    topics = {p.split('.')[0] for p in _topic_paths(doc)}
+    published = {'/joint_states', '/phase', '/shift_report', '/diagnostics', '/shift_force'}
+    assert topics <= published and {'/joint_states', '/phase', '/shift_report',
+                                    '/diagnostics'} <= topics
+    values = set(_topic_paths(doc))
+    # Joint order of docs/interfaces.md: clutch_gear 0, sleeve 2, output_shaft 3.
+    assert {'/joint_states.velocity[0]', '/joint_states.velocity[3]',
+            '/joint_states.position[2]', '/joint_states.effort[2]', '/phase.data'} <= values
+
+    def leaves(node):
+        if isinstance(node, str):
+            return [node]
+        return leaves(node['first']) + leaves(node['second'])
+    assert sorted(leaves(doc['layout'])) == sorted(doc['configById'])
+
+
+def test_foxglove_layout_is_installed():
+    tree = ast.parse((REPO_ROOT / 'setup.py').read_text())
+    func = next(n for n in tree.body if isinstance(n, ast.FunctionDef)
+                and n.name == '_data_files')
+    scope = {}
+    exec(compile(ast.Module([func], []), 'setup.py', 'exec'),
+         {'glob': __import__('glob').glob, 'PACKAGE_NAME': 'synchro_ros'}, scope)
+    cwd = os.getcwd()
+    os.chdir(REPO_ROOT)
+    try:
+        files = dict(scope['_data_files']())
+    finally:
+        os.chdir(cwd)
+    assert 'foxglove/synchro_twin_layout.json' in files['share/synchro_ros/foxglove']

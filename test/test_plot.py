@@ -6,7 +6,6 @@ docs/interfaces.md) with rosbags as the independent serializer; our CDR decoding
 checked against it. Also: the Foxglove layout file and a missing matplotlib.
 """
 
-import ast
 import csv
 import json
 import os
@@ -191,52 +190,6 @@ def test_model_import_does_not_need_matplotlib():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60)
     assert out.stdout.strip() == 'False', out.stderr
-
-
-# -- Foxglove layout -------------------------------------------------------------------
-def _paths(doc):
-    for panel in doc['configById'].values():
-        for p in panel.get('paths', []):
-            yield p['value']
-        for key in ('topicPath', 'topicToRender'):
-            if key in panel:
-                yield panel[key]
-
-
-def test_foxglove_layout_shows_the_twin_topics():
-    doc = json.loads(LAYOUT.read_text(encoding='utf-8'))
-    kinds = {key.split('!')[0] for key in doc['configById']}
-    assert {'Plot', 'StateTransitions', 'DiagnosticSummary', 'RawMessages'} <= kinds
-    topics = {p.split('.')[0] for p in _paths(doc)}
-    published = {'/joint_states', '/phase', '/shift_report', '/diagnostics', '/shift_force'}
-    assert topics <= published and {'/joint_states', '/phase', '/shift_report',
-                                    '/diagnostics'} <= topics
-    values = set(_paths(doc))
-    # Joint order of docs/interfaces.md: clutch_gear 0, sleeve 2, output_shaft 3.
-    assert {'/joint_states.velocity[0]', '/joint_states.velocity[3]',
-            '/joint_states.position[2]', '/joint_states.effort[2]', '/phase.data'} <= values
-
-    def leaves(node):
-        if isinstance(node, str):
-            return [node]
-        return leaves(node['first']) + leaves(node['second'])
-    assert sorted(leaves(doc['layout'])) == sorted(doc['configById'])
-
-
-def test_foxglove_layout_is_installed():
-    tree = ast.parse((REPO_ROOT / 'setup.py').read_text())
-    func = next(n for n in tree.body if isinstance(n, ast.FunctionDef)
-                and n.name == '_data_files')
-    scope = {}
-    exec(compile(ast.Module([func], []), 'setup.py', 'exec'),
-         {'glob': __import__('glob').glob, 'PACKAGE_NAME': 'synchro_ros'}, scope)
-    cwd = os.getcwd()
-    os.chdir(REPO_ROOT)
-    try:
-        files = dict(scope['_data_files']())
-    finally:
-        os.chdir(cwd)
-    assert 'foxglove/synchro_twin_layout.json' in files['share/synchro_ros/foxglove']
 
 
 def test_offline_session_diagram_has_the_resimulated_ring_temperature(tmp_path):
