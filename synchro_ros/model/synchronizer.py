@@ -55,6 +55,28 @@ def _aux(slot: int) -> property:
     return property(lambda self: float(self.A[slot]))
 
 
+_last_constants = [(None, None, None)]   # (params, velocity mode, constants) of the last model
+
+
+def _constants(params: SynchroParams, velocity_mode: bool) -> tuple:
+    """
+    Return (``Derived``, smooth and contact substeps, ``P``, ``MU``) of ``params``.
+
+    The parameters are frozen and the kernel never writes ``P`` or ``MU``, so models
+    made one after another of the same parameters object (a batch over speeds or mesh
+    angles, a twin's resets) share them instead of deriving them again.  The entry is
+    one tuple, read and replaced whole (models may be made in several threads).
+    """
+    last_params, last_mode, constants = _last_constants[0]
+    if last_params is params and last_mode == velocity_mode:
+        return constants
+    d = Derived(params)
+    constants = (d, *d.steps_s(velocity_mode), L.pack_params(params, d, velocity_mode),
+                 L.mu_table(d))
+    _last_constants[0] = (params, velocity_mode, constants)
+    return constants
+
+
 class Synchronizer:
     """
     Six-body synchronizer model with all phases, stepped by the caller.
@@ -76,14 +98,12 @@ class Synchronizer:
                  actuation_mode: str = 'force', debug: Optional[bool] = None) -> None:
         self.p = params if params is not None else SynchroParams()
         self.debug = budget.debug_mode(debug)
-        self.d = Derived(self.p)
         if actuation_mode not in ('force', 'velocity'):
             raise ConfigError(f'actuation.mode = {actuation_mode!r} is not one of '
                               "['force', 'velocity']")
         self.velocity_mode = actuation_mode == 'velocity'
-        self.h_smooth, self.h_contact = self.d.steps_s(self.velocity_mode)
-        self.P = L.pack_params(self.p, self.d, self.velocity_mode)
-        self.MU = L.mu_table(self.d)
+        self.d, self.h_smooth, self.h_contact, self.P, self.MU = _constants(
+            self.p, self.velocity_mode)
         self.S = np.empty((stepper.N_SCRATCH, N_STATE))
         self.transitions = Transitions(self, self.p, self.d, self.j_hub_ring)
         self.reset(initial if initial is not None else InitialState(), mesh_angle_rad, seed)
