@@ -62,19 +62,20 @@ def _constants(params: SynchroParams, velocity_mode: bool) -> tuple:
     """
     Return (``Derived``, smooth and contact substeps, ``P``, ``MU``) of ``params``.
 
-    The parameters are frozen and the kernel never writes ``P`` or ``MU``, so models
-    made one after another of the same parameters object (a batch over speeds or mesh
-    angles, a twin's resets) share them instead of deriving them again.  The entry is
-    one tuple, read and replaced whole (models may be made in several threads).
+    The parameters are frozen, so models made one after another of the same parameters
+    object (a batch over speeds or mesh angles, a twin's resets) reuse what was derived
+    for the last one.  Each model gets its own copy of ``P`` (a gearbox writes its drag
+    slot); the kernel never writes ``MU``.  The entry is one tuple, read and replaced
+    whole (models may be made in several threads).
     """
     last_params, last_mode, constants = _last_constants[0]
-    if last_params is params and last_mode == velocity_mode:
-        return constants
-    d = Derived(params)
-    constants = (d, *d.steps_s(velocity_mode), L.pack_params(params, d, velocity_mode),
-                 L.mu_table(d))
-    _last_constants[0] = (params, velocity_mode, constants)
-    return constants
+    if last_params is not params or last_mode != velocity_mode:
+        d = Derived(params)
+        constants = (d, *d.steps_s(velocity_mode), L.pack_params(params, d, velocity_mode),
+                     L.mu_table(d))
+        _last_constants[0] = (params, velocity_mode, constants)
+    d, h_smooth, h_contact, packed, mu_table = constants
+    return d, h_smooth, h_contact, packed.copy(), mu_table
 
 
 class Synchronizer:
