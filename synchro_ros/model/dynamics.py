@@ -74,20 +74,24 @@ def rhs(y, dy, P, MU, M, C, F, A):
         dy[W_G] = dy[W_O] = dy[W_SR] = a
     else:
         _free_gear(y, dy, P, MU, M, F, A)
+    dy[E_IN] += C[Cmd.INPUT_TORQUE_NM] * y[W_G] + C[Cmd.OUTPUT_TORQUE_NM] * y[W_O]
 
 
 # -------------------------------------------------------------------- shared parts
 @kernel(inline=True)
 def _common(y, dy, P, M, C, F, A):
     wg, wo = y[W_G], y[W_O]
-    A[Aux.DRAG_G] = -P[Par.C1] * wg - P[Par.T1] * math.tanh(wg / SMOOTH_OMEGA_RAD_S)
-    A[Aux.DRAG_O] = -P[Par.C5] * wo - P[Par.T5] * math.tanh(wo / SMOOTH_OMEGA_RAD_S)
+    drag_g = -P[Par.C1] * wg - P[Par.T1] * math.tanh(wg / SMOOTH_OMEGA_RAD_S)
+    drag_o = -P[Par.C5] * wo - P[Par.T5] * math.tanh(wo / SMOOTH_OMEGA_RAD_S)
+    # External torques (0 for a lone synchronizer) act with the drag; their work is input.
+    A[Aux.DRAG_G] = drag_g + C[Cmd.INPUT_TORQUE_NM]
+    A[Aux.DRAG_O] = drag_o + C[Cmd.OUTPUT_TORQUE_NM]
     t_dr = P[Par.KD] * (y[TH_O] - y[TH_D]) + P[Par.CD] * (wo - y[W_D])
     A[Aux.DRIVE_T] = t_dr
     F[Force.DRIVELINE_TORQUE_NM] = t_dr
     dy[TH_G], dy[TH_O], dy[TH_D] = wg, wo, y[W_D]
     dy[W_D] = t_dr / P[Par.JD]
-    dy[E_DRAG] = -(A[Aux.DRAG_G] * wg + A[Aux.DRAG_O] * wo)
+    dy[E_DRAG] = -(drag_g * wg + drag_o * wo)
     dy[E_DAMP] = P[Par.CD] * (wo - y[W_D]) ** 2
     # Actuation: force through the linkage, or the velocity servo.
     knob = C[Cmd.KNOB_N]

@@ -146,6 +146,8 @@ class Cmd(Slots):
 
     KNOB_N = auto()         # knob force (force actuation) [N]
     VELOCITY_M_S = auto()   # commanded sleeve velocity (velocity actuation) [m/s]
+    INPUT_TORQUE_NM = auto()    # external torque on body 1, e.g. a gearbox's clutch [N*m]
+    OUTPUT_TORQUE_NM = auto()   # external torque on body 5 (hub + output shaft) [N*m]
 
 
 class Aux(Slots):
