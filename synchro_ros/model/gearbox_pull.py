@@ -1,0 +1,59 @@
+"""
+Pulling the sleeve out of an engaged gear, and on to neutral.
+
+The sleeve (with the linkage mass reflected to it, rigid) is pulled against the
+engaged rail's detent and the flank friction of the dogs, mu * T_dog / R_dog, where
+T_dog is the torque the dogs carry: small with the clutch open, the engine's (times
+the ratio) with it closed and driving.  Coulomb friction, semi-implicit: a sleeve at
+rest stays while the pull does not exceed the resistance.
+"""
+
+from synchro_ros.model.layout import Aux, Par
+from synchro_ros.model.params import SynchroParams
+
+
+def dog_torque_nm(sync) -> float:
+    """Return the torque the dogs carry in the kernel's engaged phase (gear side) [N*m]."""
+    a = (sync.A[Aux.DRAG_G] + sync.A[Aux.DRAG_O] - sync.A[Aux.DRIVE_T]) / \
+        (sync.P[Par.J1] + sync.P[Par.JHUB])
+    return float(sync.P[Par.J1] * a - sync.A[Aux.DRAG_G])
+
+
+class PullOut:
+    """The pulled sleeve: distance from neutral towards the engaged side, and speed."""
+
+    def __init__(self) -> None:
+        self.position_m, self.velocity_m_s, self.resistance_n = 0.0, 0.0, 0.0
+
+    def engage(self, travel_m: float) -> None:
+        """Put the sleeve at the end stop of an engaged gear, at rest."""
+        self.position_m, self.velocity_m_s = travel_m, 0.0
+
+    @staticmethod
+    def mass_kg(s: SynchroParams) -> float:
+        """Return the mass moved: sleeve plus the linkage reflected to it."""
+        return s.sleeve.mass_kg + s.linkage.mass_kg
+
+    def kinetic_j(self, s: SynchroParams) -> float:
+        """Return the kinetic energy of the pulled sleeve [J]."""
+        return 0.5 * self.mass_kg(s) * self.velocity_m_s ** 2
+
+    def step(self, h: float, pull_n: float, resist_n: float, s: SynchroParams) -> tuple:
+        """
+        Move for ``h`` under the pull towards neutral against ``resist_n``.
+
+        :return: (work of the pull, friction loss, impact loss at the stops) [J]
+        """
+        m, u0, v0 = self.mass_kg(s), self.position_m, self.velocity_m_s
+        v = v0 - h * pull_n / m
+        dv = h * resist_n / m
+        v = min(0.0, v + dv) if v < 0.0 else max(0.0, v - dv)
+        u = u0 + h * v
+        ke0, ke1 = 0.5 * m * v0 * v0, 0.5 * m * v * v
+        impact = 0.0
+        travel = s.sleeve.travel_m
+        if u <= 0.0 or u >= travel:   # the neutral notch or the end stop: plastic
+            u, impact, v = min(max(u, 0.0), travel), ke1, 0.0
+        work = pull_n * (u0 - u)
+        self.position_m, self.velocity_m_s = u, v
+        return work, work - (ke1 - ke0), impact

@@ -1,0 +1,67 @@
+"""
+The torque laws of the gearbox around the synchronizer: clutch, engine, measured drag.
+
+Each is a function of the state at the start of a coupling step; the gearbox holds
+the torque over that step (``model.gearbox.coupling_step_s``).
+"""
+
+import math
+
+import numpy as np
+
+from synchro_ros.model.gearbox_params import ClutchGroup, EngineGroup, GearboxGroup
+from synchro_ros.model.signs import signum
+
+
+def clutch_capacity_nm(c: ClutchGroup, engagement: float) -> float:
+    """Return the clutch capacity at ``engagement`` (0 open: the residual drag; 1 closed)."""
+    return c.drag_torque_nm + engagement * (c.capacity_nm - c.drag_torque_nm)
+
+
+def clutch_torque_nm(c: ClutchGroup, engagement: float, slip_rad_s: float) -> float:
+    """
+    Return the torque the clutch passes from engine to input shaft [N*m].
+
+    ``slip_rad_s`` = engine minus input shaft speed; a regularised Coulomb law,
+    capacity * tanh(slip / slip_speed), so a closed clutch transmits torque with a
+    small slip instead of a stick state.
+    """
+    return clutch_capacity_nm(c, engagement) * math.tanh(slip_rad_s / c.slip_speed_rad_s)
+
+
+def engine_torque_nm(e: EngineGroup, omega_rad_s: float, throttle_nm: float) -> float:
+    """Return governor + throttle torque (at most the maximum) minus motoring friction."""
+    governor = e.governor_gain_nms * max(e.idle_speed_rad_s - omega_rad_s, 0.0)
+    drive = min(governor + max(throttle_nm, 0.0), e.max_torque_nm)
+    return drive - e.friction_nm * math.tanh(omega_rad_s / 0.5)
+
+
+class DragTable:
+    """Measured drag of the input side (torque against speed) at the oil temperature."""
+
+    def __init__(self, g: GearboxGroup, oil_temperature_k: float) -> None:
+        self.speeds = np.asarray(g.drag_table_speed_rad_s, dtype=float)
+        if not len(self.speeds):
+            self.torques = self.speeds
+            return
+        rows = np.asarray(g.drag_table_torque_nm, dtype=float).reshape(
+            max(1, len(g.drag_table_temperature_k)), len(self.speeds))
+        temps = g.drag_table_temperature_k
+        if len(temps) > 1:
+            # Linear between rows, the end rows held beyond them.
+            self.torques = np.array([np.interp(oil_temperature_k, temps, rows[:, k])
+                                     for k in range(len(self.speeds))])
+        else:
+            self.torques = rows[0]
+
+    @property
+    def active(self) -> bool:
+        """Return True if a table is given."""
+        return bool(len(self.speeds))
+
+    def torque_nm(self, omega_rad_s: float) -> float:
+        """Return the drag torque on the input shaft (opposing omega; ends held) [N*m]."""
+        if not len(self.speeds):
+            return 0.0
+        return -signum(omega_rad_s) * float(np.interp(abs(omega_rad_s), self.speeds,
+                                                      self.torques))
