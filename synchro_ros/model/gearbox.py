@@ -249,10 +249,11 @@ class Gearbox:
         s = self.p.synchro
         pull_n = -rail.sign * s.linkage.efficiency * s.linkage.ratio * force
         t_dog = pull.dog_torque_nm(self.sync) if self.phase != 'crossing' else 0.0
-        resist = self.p.gearbox.engaged_detent_force_n + \
-            side.chamfer.gear_friction_coefficient * abs(t_dog) / side.chamfer.gear_radius_m
+        resist = pull.resistance_n(self.p.gearbox, side, t_dog)
         if self.phase == 'engaged':
             self.sleeve.resistance_n = resist
+            if self.record is not None:
+                self.record.pull_out_force_n = resist   # what the pull has to overcome
             if pull_n <= resist:
                 return
             self.phase = 'pull_out'

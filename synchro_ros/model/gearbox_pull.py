@@ -2,14 +2,30 @@
 Pulling the sleeve out of an engaged gear, and on to neutral.
 
 The sleeve (with the linkage mass reflected to it, rigid) is pulled against the
-engaged rail's detent and the flank friction of the dogs, mu * T_dog / R_dog, where
+engaged rail's detent and the loaded dogs, T_dog / R_dog * tan(beta + phi) (beta the
+back taper, mu = tan(phi) the flank friction; mu * T_dog / R_dog without taper), where
 T_dog is the torque the dogs carry: small with the clutch open, the engine's (times
 the ratio) with it closed and driving.  Coulomb friction, semi-implicit: a sleeve at
 rest stays while the pull does not exceed the resistance.
 """
 
+import math
+
 from synchro_ros.model.layout import Aux, Par
 from synchro_ros.model.params import SynchroParams
+
+
+def resistance_n(g, side: SynchroParams, t_dog_nm: float) -> float:
+    """
+    Return what holds the sleeve in: the rail detent plus the loaded dogs.
+
+    The dog flanks, back-tapered by beta with friction mu = tan(phi), resist a pull with
+    |T_dog| / R_dog * tan(beta + phi).
+    """
+    phi = math.atan(side.chamfer.gear_friction_coefficient)
+    beta = math.radians(g.dog_back_taper_deg)
+    return g.engaged_detent_force_n + abs(t_dog_nm) / side.chamfer.gear_radius_m * \
+        math.tan(beta + phi)
 
 
 def dog_torque_nm(sync) -> float:
