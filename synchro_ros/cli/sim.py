@@ -16,7 +16,7 @@ import json
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
-from synchro_ros.cli import sim_batch
+from synchro_ros.cli import sim_batch, sim_gearbox
 from synchro_ros.cli.args import add_shift_options, Parser, shift_setup
 from synchro_ros.console import pipe_safe
 from synchro_ros.errors import OutputError, SynchroError
@@ -28,7 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser: one shift, or the ``sweep`` and ``montecarlo`` batches."""
     ap = Parser(prog='synchro_sim', description='Simulate one synchronizer shift offline '
                 'and print its shift report. Batches: "synchro_sim sweep --help", '
-                '"synchro_sim montecarlo --help".')
+                '"synchro_sim montecarlo --help"; a whole gearbox: '
+                '"synchro_sim gearbox --help".')
     add_shift_options(ap)
     ap.add_argument('--json', action='store_true', help='print only the report as JSON')
     ap.add_argument('--csv', metavar='FILE', help='write the time series to FILE')
@@ -37,7 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--mcap', metavar='FILE',
                     help='write the run as a session file (new FILE; re-simulates with '
                          'synchro_replay --resimulate, plots with synchro_plot)')
-    sim_batch.add_parsers(ap.add_subparsers(dest='command', metavar='{sweep,montecarlo}'))
+    sub = ap.add_subparsers(dest='command', metavar='{sweep,montecarlo,gearbox}')
+    sim_batch.add_parsers(sub)
+    sim_gearbox.add_parser(sub)
     return ap
 
 
@@ -101,6 +104,8 @@ def format_report(report: Dict[str, Any], events: List[Any]) -> str:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``synchro_sim`` (one shift, or ``sweep`` / ``montecarlo``); return the status."""
     args = build_parser().parse_args(argv)
+    if args.command == 'gearbox':
+        return sim_gearbox.run(args)
     if args.command:
         return sim_batch.run(args.command, args)
     try:
