@@ -24,7 +24,7 @@ from synchro_ros.model.gearbox_params import GearboxParams
 from synchro_ros.model.gearbox_report import ShiftRecord
 from synchro_ros.model.gearbox_torques import (clutch_torque_nm, DragTable,
                                                engine_torque_nm)
-from synchro_ros.model.layout import Cmd
+from synchro_ros.model.layout import Cmd, Par
 from synchro_ros.model.phases import Phase
 from synchro_ros.model.state import (InitialState, T_RING, TH_D, TH_G, TH_O, W_D, W_G, W_O,
                                      W_SR, X_FK, X_SL)
@@ -32,6 +32,7 @@ from synchro_ros.model.synchronizer import Synchronizer
 
 PHASES = ('neutral', 'engaging', 'engaged', 'pull_out', 'crossing', 'clash', 'failed')
 _IN, _OUT = int(Cmd.INPUT_TORQUE_NM), int(Cmd.OUTPUT_TORQUE_NM)
+_T1 = int(Par.T1)
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,7 @@ class Gearbox:
         self.rng, self.mesh_angle_rad = random.Random(seed), mesh_angle_rad
         # Per gear (index m - 1), fixed: ratio, its ring's oil film, its rail.
         self._ratio = [params.ratio(m) for m in range(1, n + 1)]
-        self._film = [params.side(m).cone.oil_film_drag_nms for m in range(1, n + 1)]
+        self._film = [params.film_nms(m) for m in range(1, n + 1)]
         self._rail = [rail_of(m, n) for m in range(1, n + 1)]
         self.drag = DragTable(params.gearbox, params.synchro.thermal.oil_temperature_k)
         self.selector = Selector(params)
@@ -184,12 +185,15 @@ class Gearbox:
         sync, i = self.sync, self._ratio[self.active - 1]
         w_in, w_o = float(sync.y[W_G]) * i, float(sync.y[W_O])
         t_cl = clutch_torque_nm(self.p.clutch, u.clutch, self.w_e - w_in)
-        t_drag, t_film_out = self._drag(w_in, w_o)
-        sync.C[_IN], sync.C[_OUT] = i * (t_cl + t_drag), t_film_out
+        t_film_in, t_film_out = self._films(w_in, w_o)
+        sync.C[_IN], sync.C[_OUT] = i * (t_cl + t_film_in), t_film_out
+        if self.drag.active:   # the measured drag at this speed, as the kernel's Coulomb
+            sync.P[_T1] = i * (self.p.gearbox.input_drag_coulomb_nm +
+                               self.drag.magnitude_nm(w_in))
         th_g, th_o = float(sync.y[TH_G]), float(sync.y[TH_O])
         sync.advance(h, self._kernel_knob(u.shift_force_n))
         d_in, d_o = (float(sync.y[TH_G]) - th_g) * i, float(sync.y[TH_O]) - th_o
-        self.ledger.hook(t_cl * d_in, t_drag * d_in + t_film_out * d_o)
+        self.ledger.hook(t_cl * d_in, t_film_in * d_in + t_film_out * d_o)
         self._engine(h, u, t_cl, d_in)
         self.t += h
         if sync.status == 'failed':
@@ -210,15 +214,20 @@ class Gearbox:
         self.ledger.engine((t_e + friction) * mean * h, friction * mean * h,
                            t_cl * mean * h - t_cl * d_in)
 
-    def _drag(self, w_in: float, w_o: float) -> tuple:
-        """Return the table drag plus the other rings' oil films at the input, and at the output."""
-        t_in = self.drag.torque_nm(w_in) if self.drag.active else 0.0
-        t_out, skip = 0.0, self.active - 1
+    def _films(self, w_in: float, w_o: float) -> tuple:
+        """
+        Return the other rings' oil-film cross terms at the input shaft and the output.
+
+        The film of ring j, c_j (w_j - w_o), acts on idler j and, reacting, on the hub;
+        its viscous parts -c_j w_j and -c_j w_o are in the kernel (``GearboxParams.side``),
+        the cross terms c_j w_o (on idler j) and c_j w_j (on the hub) are these.
+        """
+        t_in = t_out = 0.0
+        skip = self.active - 1
         for k, (i, c) in enumerate(zip(self._ratio, self._film)):
             if k != skip:
-                t = c * (w_in / i - w_o)
-                t_in -= t / i
-                t_out += t
+                t_in += c * w_o / i
+                t_out += c * w_in / i
         return t_in, t_out
 
     # ------------------------------------------------------------ the shift axis
@@ -290,6 +299,7 @@ class Gearbox:
             self.events.append((self.t, f'engaging gear {self.active}'))
             if self.record is not None:
                 self.record.t_engage = self.t
+                self.record.delta_omega_engage = float(self.sync.y[W_G] - self.sync.y[W_O])
         elif self.phase in ('engaging', 'clash'):
             if kp == Phase.ENGAGED:
                 self.phase, self.gear = 'engaged', self.active

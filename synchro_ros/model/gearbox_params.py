@@ -140,12 +140,29 @@ class GearboxParams:
         """Return the synchronizer parameters of the side of ``gear`` (input reflected)."""
         return self._sides[gear - 1]
 
+    def film_nms(self, gear: int) -> float:
+        """Return the oil-film coefficient of the ring on the side of ``gear``."""
+        over = dict(dict(self.side_overrides).get(gear, ()))
+        return float(over.get('cone.oil_film_drag_nms', self.synchro.cone.oil_film_drag_nms))
+
     def _build_side(self, gear: int) -> SynchroParams:
         i, g = self.ratio(gear), self.gearbox
         mapping = dict(dict(self.side_overrides).get(gear, ()))
+        # The oil films of the other rings (each between its idler and the hub): their
+        # viscous parts on the idler and on the output go to the kernel, the cross terms
+        # are external torques (``Gearbox._drag``).
+        films = [(self.film_nms(j), self.ratio(j)) for j in range(1, self.n_gears + 1)
+                 if j != gear]
         mapping.update({'input.inertia_kgm2': self.reflected_inertia_kgm2(gear),
-                        'input.drag_viscous_nms': i * i * g.input_drag_viscous_nms,
-                        'input.drag_coulomb_nm': i * g.input_drag_coulomb_nm})
+                        'input.drag_viscous_nms': i * i * g.input_drag_viscous_nms + sum(
+                            c * (i / r) ** 2 for c, r in films),
+                        # The kernel's Coulomb drag, raised to the measured table's
+                        # largest torque: its step caps hold for the table too (the
+                        # gearbox sets the table's torque at the speed each step).
+                        'input.drag_coulomb_nm': i * (g.input_drag_coulomb_nm + max(
+                            g.drag_table_torque_nm, default=0.0)),
+                        'output.drag_viscous_nms': self.synchro.output.drag_viscous_nms + sum(
+                            c for c, _ in films)})
         try:
             return SynchroParams.from_mapping(mapping, base=self.synchro)
         except ConfigError as err:

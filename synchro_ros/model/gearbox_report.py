@@ -7,7 +7,8 @@ from synchro_ros.model.report import REPORT_KEYS
 
 GEARBOX_KEYS = ('from_gear', 'to_gear', 'synchronizer', 'side', 'pull_out_force_n',
                 'pull_out_time_s', 'neutral_crossing_time_s', 'select_time_s',
-                'total_shift_time_s', 'gearbox_energy_balance_error')
+                'total_shift_time_s', 'delta_omega_at_engage_start_rad_s',
+                'gearbox_energy_balance_error')
 GEARBOX_REPORT_KEYS = REPORT_KEYS + GEARBOX_KEYS
 
 
@@ -22,6 +23,7 @@ class ShiftRecord:
     t_neutral: Optional[float] = None
     t_engage: Optional[float] = None
     pull_out_force_n: Optional[float] = None
+    delta_omega_engage: Optional[float] = None   # idler minus output as the sleeve leaves neutral
 
     def finish(self, t: float, outcome: str, kernel: Optional[Dict[str, Any]],
                kernel_t0: float, to_gear: int, rail: Any, totals: tuple) -> Dict[str, Any]:
@@ -43,6 +45,7 @@ class ShiftRecord:
             neutral_crossing_time_s=_span(self.t_disengaged, self.t_neutral),
             select_time_s=_span(self.t_neutral, self.t_engage),
             total_shift_time_s=t - self.t_start,
+            delta_omega_at_engage_start_rad_s=self.delta_omega_engage,
             gearbox_energy_balance_error=_balance(self.totals0, totals))
         report.update(phases)
         report['phase_start_s.shift'] = self.t_start

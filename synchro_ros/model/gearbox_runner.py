@@ -48,8 +48,9 @@ class ShiftPlan:
                      'max_shift_s'):
             if getattr(self, name) <= 0.0:
                 raise ConfigError(f'shift plan {name} = {getattr(self, name)} must be > 0')
-        if self.knob_force_n > 1000.0 or self.select_force_n > 1000.0:
-            raise ConfigError('knob forces above 1000 N are not a driver\'s')
+        if self.knob_force_n > 1e4 or self.select_force_n > 1e4:
+            raise ConfigError('shift plan: knob forces above 10 kN are neither a driver\'s '
+                              'nor an actuator\'s')
         if self.sample_s > 0.01 or self.max_shift_s > 30.0 or self.settle_s > 10.0 or \
                 self.clutch_time_s > 2.0 or self.clutch_time_s < 0.0 or self.settle_s < 0.0:
             raise ConfigError('shift plan: sample_s <= 0.01 s, max_shift_s <= 30 s, '

@@ -2,7 +2,9 @@
 The torque laws of the gearbox around the synchronizer: clutch, engine, measured drag.
 
 Each is a function of the state at the start of a coupling step; the gearbox holds
-the torque over that step (``model.gearbox.coupling_step_s``).
+the torque over that step (``model.gearbox.coupling_step_s``).  The measured drag's
+magnitude is held too, but it acts in the kernel as its Coulomb drag, whose direction
+follows the speed within the step (so its loss only grows).
 """
 
 import math
@@ -10,7 +12,6 @@ import math
 import numpy as np
 
 from synchro_ros.model.gearbox_params import ClutchGroup, EngineGroup, GearboxGroup
-from synchro_ros.model.signs import signum
 
 
 def clutch_capacity_nm(c: ClutchGroup, engagement: float) -> float:
@@ -59,9 +60,8 @@ class DragTable:
         """Return True if a table is given."""
         return bool(len(self.speeds))
 
-    def torque_nm(self, omega_rad_s: float) -> float:
-        """Return the drag torque on the input shaft (opposing omega; ends held) [N*m]."""
+    def magnitude_nm(self, omega_rad_s: float) -> float:
+        """Return the table's drag torque at speed ``|omega|`` (ends held) [N*m]."""
         if not len(self.speeds):
             return 0.0
-        return -signum(omega_rad_s) * float(np.interp(abs(omega_rad_s), self.speeds,
-                                                      self.torques))
+        return float(np.interp(abs(omega_rad_s), self.speeds, self.torques))
