@@ -254,9 +254,11 @@ class Gearbox:
         """Pull-out of the engaged gear and the crossing to neutral (sleeve side)."""
         if self.phase not in ('engaged', 'pull_out', 'crossing'):
             return
-        rail, side = self._rail[self.active - 1], self.p.side(self.active)
-        s = self.p.synchro
+        rail, s = self._rail[self.active - 1], self.p.synchro
         pull_n = -rail.sign * s.linkage.efficiency * s.linkage.ratio * force
+        if self.phase == 'engaged' and pull_n <= 0.0 and self.record is None:
+            return      # nothing pulls: the loaded dogs need not be looked at
+        side = self.p.side(self.active)
         t_dog = pull.dog_torque_nm(self.sync) if self.phase != 'crossing' else 0.0
         resist = pull.resistance_n(self.p.gearbox, side, t_dog)
         if self.phase == 'engaged':

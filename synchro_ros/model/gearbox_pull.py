@@ -14,6 +14,10 @@ import math
 from synchro_ros.model.layout import Aux, Par
 from synchro_ros.model.params import SynchroParams
 
+# Plain int slots (indexing numpy with an IntEnum member is slow).
+_DRAG_G, _DRAG_O, _DRIVE_T = int(Aux.DRAG_G), int(Aux.DRAG_O), int(Aux.DRIVE_T)
+_J1, _JHUB = int(Par.J1), int(Par.JHUB)
+
 
 def resistance_n(g, side: SynchroParams, t_dog_nm: float) -> float:
     """
@@ -30,9 +34,10 @@ def resistance_n(g, side: SynchroParams, t_dog_nm: float) -> float:
 
 def dog_torque_nm(sync) -> float:
     """Return the torque the dogs carry in the kernel's engaged phase (gear side) [N*m]."""
-    a = (sync.A[Aux.DRAG_G] + sync.A[Aux.DRAG_O] - sync.A[Aux.DRIVE_T]) / \
-        (sync.P[Par.J1] + sync.P[Par.JHUB])
-    return float(sync.P[Par.J1] * a - sync.A[Aux.DRAG_G])
+    A, P = sync.A, sync.P
+    drag_g = float(A[_DRAG_G])
+    a = (drag_g + float(A[_DRAG_O]) - float(A[_DRIVE_T])) / (float(P[_J1]) + float(P[_JHUB]))
+    return float(P[_J1]) * a - drag_g
 
 
 class PullOut:

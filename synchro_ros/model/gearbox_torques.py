@@ -7,6 +7,7 @@ magnitude is held too, but it acts in the kernel as its Coulomb drag, whose dire
 follows the speed within the step (so its loss only grows).
 """
 
+import bisect
 import math
 
 import numpy as np
@@ -44,6 +45,7 @@ class DragTable:
         self.speeds = np.asarray(g.drag_table_speed_rad_s, dtype=float)
         if not len(self.speeds):
             self.torques = self.speeds
+            self._xs, self._ys = [], []
             return
         rows = np.asarray(g.drag_table_torque_nm, dtype=float).reshape(
             max(1, len(g.drag_table_temperature_k)), len(self.speeds))
@@ -54,6 +56,7 @@ class DragTable:
                                      for k in range(len(self.speeds))])
         else:
             self.torques = rows[0]
+        self._xs, self._ys = self.speeds.tolist(), self.torques.tolist()
 
     @property
     def active(self) -> bool:
@@ -61,7 +64,14 @@ class DragTable:
         return bool(len(self.speeds))
 
     def magnitude_nm(self, omega_rad_s: float) -> float:
-        """Return the table's drag torque at speed ``|omega|`` (ends held) [N*m]."""
-        if not len(self.speeds):
+        """Return the table's drag torque at speed ``|omega|`` (linear, ends held) [N*m]."""
+        xs, ys = self._xs, self._ys
+        if not xs:
             return 0.0
-        return float(np.interp(abs(omega_rad_s), self.speeds, self.torques))
+        x = abs(omega_rad_s)
+        if x <= xs[0]:
+            return ys[0]
+        k = bisect.bisect_right(xs, x)
+        if k >= len(xs):
+            return ys[-1]
+        return ys[k - 1] + (ys[k] - ys[k - 1]) * (x - xs[k - 1]) / (xs[k] - xs[k - 1])
