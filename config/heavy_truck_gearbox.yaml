@@ -26,7 +26,8 @@ model:
   clutch:
     drag_torque_nm: 3.0             # residual drag of a twin-plate truck clutch 2-5 N m
     capacity_nm: 3000.0             # 1.3 x a 2300 N m engine
-    slip_speed_rad_s: 40.0          # regularisation: the smallest the 1 ms coupling allows
+    damper_stiffness_nm_per_rad: 8000.0  # truck disc damper ~140 N m/deg (100-200)
+    damper_damping_nms_per_rad: 20.0     # damper friction as damping (at least k * 1 ms)
   engine:
     inertia_kgm2: 3.0               # heavy-duty crankshaft + flywheel 2.5-4 kg m^2
     idle_speed_rad_s: 63.0          # 600 rpm

@@ -30,7 +30,8 @@ model:
   clutch:
     drag_torque_nm: 0.5             # residual drag of an open dry clutch 0.2-1 N m
     capacity_nm: 300.0              # 1.2-1.5 x a 220 N m engine
-    slip_speed_rad_s: 60.0          # regularisation: the smallest the 1 ms coupling allows
+    damper_stiffness_nm_per_rad: 800.0  # disc torsional damper ~14 N m/deg (10-20)
+    damper_damping_nms_per_rad: 2.0     # damper friction as damping (at least k * 1 ms)
   engine:
     inertia_kgm2: 0.15              # crankshaft + dual-mass flywheel 0.1-0.2 kg m^2
     idle_speed_rad_s: 84.0          # 800 rpm

@@ -43,7 +43,7 @@ def test_clutch_drag_and_closed_clutch_options(capsys):
     report = json.loads(capsys.readouterr().out)['shifts'][0]
     assert report['outcome'] == 'pull_out_blocked'
     assert sim.main(['gearbox', '--shifts', '3-2', '--output-speed', '60',
-                     '--clutch-drag', '4', '--json', '--mesh-angle', '0']) == 0
+                     '--clutch-drag', '0.8', '--json', '--mesh-angle', '0']) == 0
     dragged = json.loads(capsys.readouterr().out)['shifts'][0]
     assert sim.main(['gearbox', '--shifts', '3-2', '--output-speed', '60', '--json',
                      '--mesh-angle', '0']) == 0

@@ -64,14 +64,16 @@ def test_closed_form_per_gear_pair(preset, pair):
     assert rep['gearbox_energy_balance_error'] < 1e-3
 
 
-def test_drag_lengthens_the_upshift_synchronization_the_drag_table_acts():
-    # The measured drag table of the car preset and the clutch drag act on the input side.
-    ideal = ideal_gearbox(clutch__drag_torque_nm=0.0)
-    dragged = ideal_gearbox(**{'clutch.drag_torque_nm': 5.0})
-    reps = [run_shifts(p, [(3, 2)], 60.0, _ideal_plan('passenger_car_6speed'),
-                       mesh_angle_rad=0.0).reports[0] for p in (ideal, dragged)]
-    # A downshift: the engine near idle holds the input back through the dragging clutch.
+def test_clutch_drag_lengthens_a_downshift_and_a_strong_one_blocks_it():
+    # The engine near idle holds the input side back through the open clutch's drag.
+    plan = _ideal_plan('passenger_car_6speed')
+    reps = [run_shifts(ideal_gearbox(clutch__drag_torque_nm=drag), [(3, 2)], 60.0, plan,
+                       mesh_angle_rad=0.0).reports[0] for drag in (0.0, 1.5, 5.0)]
+    assert reps[0]['outcome'] == reps[1]['outcome'] == 'engaged'
     assert reps[1]['sync_time_s'] > 1.05 * reps[0]['sync_time_s']
+    # 5 N m at the input is 10 N m at the idler of 2nd, more than the index torque of
+    # 300 N on the ring chamfers (about 6 N m): the ring stays blocked, the lever too.
+    assert reps[2]['outcome'] == 'sync_timeout'
 
 
 def _neutral_box(**over):
@@ -144,6 +146,8 @@ def test_pull_out_free_with_the_clutch_open_refused_closed_and_driving():
         phases.add(free.step(1e-3, GearboxInputs(shift_force_n=15.0, clutch=0.0)).phase)
     assert {'pull_out', 'crossing', 'neutral'} <= phases
     held = Gearbox(p, 60.0, gear=2)
+    for _ in range(300):    # driving: the clutch damper winds up to the engine torque
+        held.step(1e-3, GearboxInputs(clutch=1.0, throttle_nm=150.0))
     for _ in range(500):
         held.step(1e-3, GearboxInputs(shift_force_n=70.0, clutch=1.0, throttle_nm=150.0))
     assert held.phase == 'engaged' and held.sleeve.resistance_n > 0.9 * 6 * 70.0
@@ -170,7 +174,8 @@ def test_clutch_left_closed_off_throttle_upshift_is_slower_downshift_fails():
     ({'gear_9.cone.count': 2}, 'does not have'),
     ({'gear_1.detent.count': 2}, 'overrides only'),
     ({'gear_1.cone.count': 7}, 'gear 1'),
-    ({'clutch.slip_speed_rad_s': 0.5}, 'too sharp'),
+    ({'clutch.damper_stiffness_nm_per_rad': 1e5}, 'too stiff'),
+    ({'clutch.damper_damping_nms_per_rad': 0.1}, 'must lie in'),
     ({'clutch.drag_torque_nm': 5.0, 'clutch.capacity_nm': 2.0}, 'must not exceed'),
     ({'gearbox.drag_table_torque_nm': [1.0]}, 'row'),
     ({'selector.neutral_plane': 5}, 'below the number of sleeves'),

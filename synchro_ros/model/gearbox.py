@@ -22,8 +22,7 @@ from synchro_ros.model.gearbox_gate import gear_of, rail_of, Selector
 from synchro_ros.model.gearbox_ledger import Ledger
 from synchro_ros.model.gearbox_params import GearboxParams
 from synchro_ros.model.gearbox_report import ShiftRecord
-from synchro_ros.model.gearbox_torques import (clutch_torque_nm, DragTable,
-                                               engine_torque_nm)
+from synchro_ros.model.gearbox_torques import Clutch, DragTable, engine_torque_nm
 from synchro_ros.model.layout import Cmd, Par
 from synchro_ros.model.phases import Phase
 from synchro_ros.model.state import (InitialState, T_RING, TH_D, TH_G, TH_O, W_D, W_G, W_O,
@@ -91,6 +90,7 @@ class Gearbox:
         self._rail = [rail_of(m, n) for m in range(1, n + 1)]
         self.drag = DragTable(params.gearbox, params.synchro.thermal.oil_temperature_k)
         self.selector = Selector(params)
+        self.clutch = Clutch(params.clutch)
         self.ledger = Ledger()
         self.ring_temperature_k = [params.synchro.thermal.oil_temperature_k] * n
         self._models: Dict[int, Synchronizer] = {}
@@ -152,9 +152,9 @@ class Gearbox:
         return 'N' if self.phase == 'neutral' else 'shifting'
 
     def stored_energy_j(self) -> float:
-        """Return kinetic and potential energy of kernel, engine and pulled sleeve [J]."""
+        """Return the energy of kernel, engine, pulled sleeve and clutch damper [J]."""
         return self.sync.energy_j() + 0.5 * self.p.engine.inertia_kgm2 * self.w_e ** 2 + \
-            self.sleeve.kinetic_j(self.p.synchro)
+            self.sleeve.kinetic_j(self.p.synchro) + self.clutch.stored_j()
 
     # ------------------------------------------------------------ stepping
     def step(self, dt_s: float, inputs: GearboxInputs = GearboxInputs()) -> GearboxStep:
@@ -184,7 +184,7 @@ class Gearbox:
         self._open_record(u)
         sync, i = self.sync, self._ratio[self.active - 1]
         w_in, w_o = float(sync.y[W_G]) * i, float(sync.y[W_O])
-        t_cl = clutch_torque_nm(self.p.clutch, u.clutch, self.w_e - w_in)
+        t_cl = self.clutch.torque_nm(u.clutch, self.w_e - w_in)
         t_film_in, t_film_out = self._films(w_in, w_o)
         sync.C[_IN], sync.C[_OUT] = i * (t_cl + t_film_in), t_film_out
         if self.drag.active:   # the measured drag at this speed, as the kernel's Coulomb
@@ -211,8 +211,9 @@ class Gearbox:
         friction = e.friction_nm * math.tanh(w0 / 0.5)
         self.w_e = w0 + h * (t_e - t_cl) / e.inertia_kgm2
         mean = 0.5 * (w0 + self.w_e)   # exact work of a torque held over the step
+        wound = self.clutch.advance(u.clutch, mean * h - d_in)
         self.ledger.engine((t_e + friction) * mean * h, friction * mean * h,
-                           t_cl * mean * h - t_cl * d_in)
+                           t_cl * (mean * h - d_in) - wound)
 
     def _films(self, w_in: float, w_o: float) -> tuple:
         """

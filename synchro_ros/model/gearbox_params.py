@@ -58,8 +58,10 @@ class ClutchGroup(_Group):
     GROUP = 'clutch'
     drag_torque_nm: float = _p(0.5, 'N*m', 0.0, 100.0, 'residual drag of the open clutch')
     capacity_nm: float = _p(300.0, 'N*m', 1.0, 1e5, 'torque capacity of the closed clutch')
-    slip_speed_rad_s: float = _p(60.0, 'rad/s', 0.01, 1e3,
-                                 'slip at which the clutch torque reaches 76 % of capacity')
+    damper_stiffness_nm_per_rad: float = _p(800.0, 'N*m/rad', 1.0, 1e6,
+                                            'torsional damper of the clutch disc')
+    damper_damping_nms_per_rad: float = _p(2.0, 'N*m*s/rad', 0.0, 1e4,
+                                           'damping across the clutch disc damper')
 
 
 @dataclass(frozen=True)
@@ -261,15 +263,20 @@ def _check(p: GearboxParams) -> None:
     if 2.0 * p.selector.band_m >= p.selector.plane_spacing_m:
         raise ConfigError(f'model.selector.band_m = {p.selector.band_m} m must be below half '
                           f'model.selector.plane_spacing_m = {p.selector.plane_spacing_m} m')
-    # The clutch torque is held over a coupling step: its slope must stay explicit-stable.
-    j_in, j_e = p.input_side_inertia_kgm2, p.engine.inertia_kgm2
-    gain = p.clutch.capacity_nm / p.clutch.slip_speed_rad_s * g.coupling_step_s * \
-        (1.0 / j_in + 1.0 / j_e)
-    if gain > 1.0:
-        least = p.clutch.slip_speed_rad_s * gain
-        raise ConfigError(f'model.clutch.slip_speed_rad_s = {p.clutch.slip_speed_rad_s} rad/s '
-                          f'is too sharp for model.gearbox.coupling_step_s = '
-                          f'{g.coupling_step_s} s and the clutch capacity; use >= {least:.3g}')
+    # The clutch torque is held over a coupling step: the damper must stay explicit-stable
+    # (k h^2 / J < 1/2) and its damping dissipate what the held spring force adds (c >= k h).
+    c, h = p.clutch, g.coupling_step_s
+    inv_j = 1.0 / p.input_side_inertia_kgm2 + 1.0 / p.engine.inertia_kgm2
+    k_max = 0.5 / (h * h * inv_j)
+    if c.damper_stiffness_nm_per_rad > k_max:
+        raise ConfigError(f'model.clutch.damper_stiffness_nm_per_rad = '
+                          f'{c.damper_stiffness_nm_per_rad} N*m/rad is too stiff for '
+                          f'model.gearbox.coupling_step_s = {h} s; at most {k_max:.4g}')
+    if not c.damper_stiffness_nm_per_rad * h <= c.damper_damping_nms_per_rad <= 1.0 / (h * inv_j):
+        raise ConfigError(f'model.clutch.damper_damping_nms_per_rad = '
+                          f'{c.damper_damping_nms_per_rad} N*m*s/rad must lie in '
+                          f'[{c.damper_stiffness_nm_per_rad * h:.4g}, {1.0 / (h * inv_j):.4g}] '
+                          f'for the damper stiffness and model.gearbox.coupling_step_s = {h} s')
 
 
 def _check_table(g: GearboxGroup) -> None:

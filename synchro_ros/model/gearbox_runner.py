@@ -17,7 +17,6 @@ from synchro_ros.model.gearbox import Gearbox, GearboxInputs
 from synchro_ros.model.gearbox_gate import rail_of
 from synchro_ros.model.gearbox_params import GearboxParams
 from synchro_ros.model.gearbox_report import GEARBOX_REPORT_KEYS
-from synchro_ros.model.gearbox_torques import clutch_capacity_nm  # noqa: F401 - re-export
 
 Shift = Tuple[int, int]
 

@@ -20,15 +20,39 @@ def clutch_capacity_nm(c: ClutchGroup, engagement: float) -> float:
     return c.drag_torque_nm + engagement * (c.capacity_nm - c.drag_torque_nm)
 
 
-def clutch_torque_nm(c: ClutchGroup, engagement: float, slip_rad_s: float) -> float:
+class Clutch:
     """
-    Return the torque the clutch passes from engine to input shaft [N*m].
+    The clutch disc: a torsional damper in series with the friction facings.
 
-    ``slip_rad_s`` = engine minus input shaft speed; a regularised Coulomb law,
-    capacity * tanh(slip / slip_speed), so a closed clutch transmits torque with a
-    small slip instead of a stick state.
+    The damper winds up by the slip between engine and input shaft; the torque,
+    k * windup + c * slip, is limited by the capacity, and a wind-up beyond
+    capacity / k slips on the facings.  A closed clutch so passes the engine torque at
+    once (no slip needed), an open one its residual drag.
     """
-    return clutch_capacity_nm(c, engagement) * math.tanh(slip_rad_s / c.slip_speed_rad_s)
+
+    def __init__(self, c: ClutchGroup) -> None:
+        self.c, self.windup_rad = c, 0.0
+
+    def torque_nm(self, engagement: float, slip_rad_s: float) -> float:
+        """Return the torque from engine to input shaft over the next step [N*m]."""
+        c = self.c
+        cap = clutch_capacity_nm(c, engagement)
+        t = c.damper_stiffness_nm_per_rad * self.windup_rad + \
+            c.damper_damping_nms_per_rad * slip_rad_s
+        return min(max(t, -cap), cap)
+
+    def advance(self, engagement: float, slip_angle_rad: float) -> float:
+        """Wind the damper by ``slip_angle_rad`` (facings slip beyond capacity); return dE [J]."""
+        c = self.c
+        k = c.damper_stiffness_nm_per_rad
+        limit = clutch_capacity_nm(c, engagement) / k
+        before = self.windup_rad
+        self.windup_rad = min(max(before + slip_angle_rad, -limit), limit)
+        return 0.5 * k * (self.windup_rad ** 2 - before ** 2)
+
+    def stored_j(self) -> float:
+        """Return the damper's elastic energy [J]."""
+        return 0.5 * self.c.damper_stiffness_nm_per_rad * self.windup_rad ** 2
 
 
 def engine_torque_nm(e: EngineGroup, omega_rad_s: float, throttle_nm: float) -> float:
