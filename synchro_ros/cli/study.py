@@ -5,7 +5,10 @@ Studies: ``timing`` (shift and synchronization time against Δω0, J1 and force,
 the closed form), ``second_bump`` (peak and ratio over the mesh angle, the four mesh
 situations, a Monte Carlo distribution), ``design_map`` (blocking margin and clash
 over cone friction and chamfer angle), ``friction_work`` (friction work, specific
-work and ring temperature rise against force and speed difference).
+work and ring temperature rise against force and speed difference); on the gearbox
+(the gearbox preset of the vehicle ``--preset`` names, or a gearbox preset): ``shift_map``
+(sync and shift time of every up- and downshift against vehicle speed) and
+``shift_feel`` (knob force against knob travel through a 1 -> 2 shift, Kim et al.).
 """
 
 import argparse
@@ -20,7 +23,7 @@ from synchro_ros.console import pipe_safe
 from synchro_ros.errors import SynchroError
 from synchro_ros.studies import parallel
 
-STUDIES = ('timing', 'second_bump', 'design_map', 'friction_work')
+STUDIES = ('timing', 'second_bump', 'design_map', 'friction_work', 'shift_map', 'shift_feel')
 
 
 def build_parser() -> argparse.ArgumentParser:
