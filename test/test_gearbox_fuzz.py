@@ -6,8 +6,8 @@ import random
 import pytest
 
 from synchro_ros.io.gearbox_config import load_gearbox_preset
-from synchro_ros.model.gearbox_runner import _Driver, ShiftPlan
 from synchro_ros.model.gearbox import Gearbox
+from synchro_ros.model.gearbox_runner import _Driver, ShiftPlan
 from synchro_ros.model.state import E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IMPACT, X_SL
 
 RUNS = 120

@@ -2,9 +2,8 @@
 
 import math
 
-import pytest
-
 from gearbox_helpers import ideal_gearbox
+import pytest
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_yaml
 from synchro_ros.io.gearbox_config import gearbox_preset_path, load_gearbox_preset

@@ -78,8 +78,8 @@ def setup(args: argparse.Namespace) -> tuple:
     plan = dict(preset.plan)
     _finite('--throttle', args.throttle)
     if not 0.0 <= args.throttle <= preset.params.engine.max_torque_nm:
-        raise ConfigError(f'--throttle = {args.throttle} N m is out of range '
-                          f'[0, {preset.params.engine.max_torque_nm}] (model.engine.max_torque_nm)')
+        raise ConfigError(f'--throttle = {args.throttle} N m is out of range [0, '
+                          f'{preset.params.engine.max_torque_nm}] (model.engine.max_torque_nm)')
     plan['throttle_nm'] = args.throttle
     plan['clutch_level'] = 1.0 if args.clutch_closed else plan.get('clutch_level', 0.0)
     if args.force is not None:
@@ -145,5 +145,6 @@ def format_reports(reports: List[Dict[str, Any]]) -> str:
         lines.append(f'shift {report["from_gear"]} -> {report["to_gear"]}')
         for key in TABLE_KEYS:
             value = report.get(key)
-            lines.append(f'  {key:<{width}}  {f"{value:.6g}" if isinstance(value, float) else value}')
+            text = f'{value:.6g}' if isinstance(value, float) else value
+            lines.append(f'  {key:<{width}}  {text}')
     return '\n'.join(lines)

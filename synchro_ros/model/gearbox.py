@@ -286,7 +286,7 @@ class Gearbox:
                 self.record.t_neutral = self.t
 
     def _disengage(self) -> None:
-        """The sleeve teeth leave the dogs: the input side turns free of the output."""
+        """Let the sleeve teeth leave the dogs: the input side turns free of the output."""
         self.phase, self.gear = 'crossing', None
         self.events.append((self.t, f'dogs of gear {self.active} disengaged'))
         if self.record is not None:

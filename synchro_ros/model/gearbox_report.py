@@ -28,7 +28,7 @@ class ShiftRecord:
     def finish(self, t: float, outcome: str, kernel: Optional[Dict[str, Any]],
                kernel_t0: float, to_gear: int, rail: Any, totals: tuple) -> Dict[str, Any]:
         """Return the report (``kernel``: the synchronizer's, None if it made none)."""
-        report = {key: None for key in REPORT_KEYS}
+        report: Dict[str, Any] = dict.fromkeys(REPORT_KEYS)
         report.update(completed=False, clash=outcome == 'clash', outcome=outcome)
         phases = {}
         if kernel is not None:

@@ -48,8 +48,8 @@ class ShiftPlan:
             if getattr(self, name) <= 0.0:
                 raise ConfigError(f'shift plan {name} = {getattr(self, name)} must be > 0')
         if self.knob_force_n > 1e4 or self.select_force_n > 1e4:
-            raise ConfigError('shift plan: knob forces above 10 kN are neither a driver\'s '
-                              'nor an actuator\'s')
+            raise ConfigError("shift plan: knob forces above 10 kN are neither a driver's "
+                              "nor an actuator's")
         if self.sample_s > 0.01 or self.max_shift_s > 30.0 or self.settle_s > 10.0 or \
                 self.clutch_time_s > 2.0 or self.clutch_time_s < 0.0 or self.settle_s < 0.0:
             raise ConfigError('shift plan: sample_s <= 0.01 s, max_shift_s <= 30 s, '
@@ -149,7 +149,7 @@ def run_shifts(params: GearboxParams, shifts: Sequence[Shift], output_speed_rad_
 
 
 def _not_run(shift: Shift) -> dict:
-    report = {key: None for key in GEARBOX_REPORT_KEYS}
+    report = dict.fromkeys(GEARBOX_REPORT_KEYS)
     report.update(completed=False, clash=False, outcome='not_run', from_gear=shift[0],
                   to_gear=shift[1])
     return report

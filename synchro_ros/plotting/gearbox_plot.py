@@ -56,8 +56,12 @@ def draw_shift_map(rows: Sequence[Mapping[str, Any]], title: str = '') -> Any:
     """Return the shift map: sync and shift time of every shift against vehicle speed."""
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharex=True)
-    shifts = sorted({r['shift'] for r in rows}, key=lambda s: (int(s.split('-')[0]) >
-                                                              int(s.split('-')[1]), s))
+
+    def order(shift: str) -> tuple:
+        a, b = (int(g) for g in shift.split('-'))
+        return a > b, shift     # upshifts first
+
+    shifts = sorted({r['shift'] for r in rows}, key=order)
     for shift in shifts:
         pts = [r for r in rows if r['shift'] == shift and r['sync_time_s'] is not None]
         style = '-o' if int(shift.split('-')[0]) < int(shift.split('-')[1]) else '--s'

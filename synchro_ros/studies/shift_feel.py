@@ -1,6 +1,7 @@
 """
-The shift feel (Kim et al., 2002): knob force against knob travel through a whole
-shift, the knob moved at a steady speed by a stiff hand.
+The shift feel (Kim et al., 2002): knob force against knob travel through a shift.
+
+The knob is moved through a whole shift at a steady speed by a stiff hand.
 
 The hand is a PD controller at the knob following a reference that runs at
 ``KNOB_SPEED_M_S`` from the engaged gear's knob position to the target's, pushing

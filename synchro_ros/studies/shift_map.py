@@ -1,6 +1,7 @@
 """
-The shift map: synchronization and total shift time of every up- and downshift
-against vehicle speed (Häggström & Nordlander's study of shift scenarios).
+The shift map: sync and total shift time of every shift against vehicle speed.
+
+Every up- and downshift of the box (the shift scenarios of Häggström & Nordlander).
 
 Each point is one shift of the gearbox preset with its scripted driver (clutch open)
 at a vehicle speed where the engine stays between 1.2 x idle and 6000 rpm (car) or
