@@ -54,9 +54,9 @@ def test_closed_form_per_gear_pair(preset, pair):
     t_ref = closed_forms.sync_time_s(side, FORCE[preset],
                                      rep['delta_omega_at_sync_start_rad_s'],
                                      p.reflected_inertia_kgm2(pair[1]))
-    assert rep['sync_time_s'] == pytest.approx(t_ref, rel=0.01)
+    assert rep['sync_time_s'] == pytest.approx(t_ref, rel=1e-4)
     assert rep['sync_friction_work_j'] == pytest.approx(closed_forms.friction_work_j(
-        p.reflected_inertia_kgm2(pair[1]), rep['delta_omega_at_sync_start_rad_s']), rel=0.02)
+        p.reflected_inertia_kgm2(pair[1]), rep['delta_omega_at_sync_start_rad_s']), rel=1e-4)
     assert rep['synchronizer'] == f'{2 * ((pair[1] - 1) // 2) + 1}/{2 * ((pair[1] - 1) // 2) + 2}'
     assert rep['side'] == ('a' if pair[1] % 2 else 'b')
     assert set(GEARBOX_REPORT_KEYS) <= set(rep)
@@ -201,3 +201,13 @@ def test_bad_step_inputs_are_refused():
             box.step(1e-3, u)
     with pytest.raises(ConfigError):
         box.step(-1.0)
+
+
+def test_model_doc_lists_every_gearbox_parameter():
+    from dataclasses import fields
+    from pathlib import Path
+    from synchro_ros.model.gearbox_params import _OWN
+    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'model.md').read_text()
+    missing = [f'model.{name}.{f.name}' for name, group in _OWN for f in fields(group)
+               if f'`model.{name}.{f.name}`' not in doc]
+    assert not missing
