@@ -11,14 +11,16 @@ engine, pulls the sleeve out of the engaged gear against its detent and the dog 
 friction, and moves the selector across the gate.
 """
 
-from dataclasses import dataclass, field
 import math
 import random
 from typing import Dict, List, Optional
 
+__all__ = ['Gearbox', 'GearboxInputs', 'GearboxStep', 'PHASES']
+
 from synchro_ros.errors import ConfigError, ModelFault
 from synchro_ros.model import gearbox_pull as pull
 from synchro_ros.model.gearbox_gate import gear_of, rail_of, Selector
+from synchro_ros.model.gearbox_inputs import check_inputs, GearboxInputs, GearboxStep
 from synchro_ros.model.gearbox_ledger import Ledger
 from synchro_ros.model.gearbox_params import GearboxParams
 from synchro_ros.model.gearbox_report import ShiftRecord
@@ -32,29 +34,6 @@ from synchro_ros.model.synchronizer import Synchronizer
 PHASES = ('neutral', 'engaging', 'engaged', 'pull_out', 'crossing', 'clash', 'failed')
 _IN, _OUT = int(Cmd.INPUT_TORQUE_NM), int(Cmd.OUTPUT_TORQUE_NM)
 _T1 = int(Par.T1)
-
-
-@dataclass(frozen=True)
-class GearboxInputs:
-    """Driver (or actuator) inputs of one step."""
-
-    shift_force_n: float = 0.0    # knob, shift axis: + forward (odd gears), - back
-    select_force_n: float = 0.0   # knob, select axis: + towards the higher planes
-    clutch: float = 1.0           # 0 open ... 1 closed
-    throttle_nm: float = 0.0      # engine torque demand on top of the governor
-
-
-@dataclass
-class GearboxStep:
-    """What one step returns: time, phase, gear label, events and finished shift reports."""
-
-    time_s: float
-    phase: str
-    gear: str
-    events: List[tuple] = field(default_factory=list)     # (time_s, text)
-    reports: List[dict] = field(default_factory=list)
-    status: str = 'running'
-    message: str = ''
 
 
 class Gearbox:
@@ -168,7 +147,7 @@ class Gearbox:
             raise ModelFault(f'cannot step a failed gearbox: {self.message}')
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise ConfigError(f'dt_s = {dt_s!r} must be a positive finite number')
-        _check_inputs(inputs)
+        check_inputs(inputs)
         self.events, self.reports = [], []
         n = max(1, math.ceil(dt_s / self.p.gearbox.coupling_step_s - 1e-9))
         for _ in range(n):
@@ -390,13 +369,3 @@ class Gearbox:
     def _fail(self, message: str) -> None:
         self.status, self.message, self.phase = 'failed', message, 'failed'
         self._close('failed', None)
-
-
-def _check_inputs(u: GearboxInputs) -> None:
-    for name in ('shift_force_n', 'select_force_n', 'clutch', 'throttle_nm'):
-        value = getattr(u, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                not math.isfinite(value):
-            raise ConfigError(f'gearbox input {name} = {value!r} is not a finite number')
-    if not 0.0 <= u.clutch <= 1.0:
-        raise ConfigError(f'gearbox input clutch = {u.clutch!r} is out of range [0, 1]')
