@@ -21,7 +21,6 @@ model:
     input_drag_coulomb_nm: 3.0      # input drag 2-10 N m
     engaged_detent_force_n: 120.0   # rail detent of a truck box at the sleeve
     dog_back_taper_deg: 3.0         # back taper 2-4 deg
-    neutral_band_m: 0.0005
     coupling_step_s: 0.001
   clutch:
     drag_torque_nm: 3.0             # residual drag of a twin-plate truck clutch 2-5 N m

@@ -25,7 +25,6 @@ model:
     drag_table_temperature_k: [313.15, 353.15]
     engaged_detent_force_n: 40.0    # rail detent of an engaged gear at the sleeve, 20-60 N
     dog_back_taper_deg: 3.0         # back taper 2-4 deg keeps a loaded gear in
-    neutral_band_m: 0.0003          # gate slot clearance at the rail
     coupling_step_s: 0.001          # torques around the kernel updated every 1 ms
   clutch:
     drag_torque_nm: 0.5             # residual drag of an open dry clutch 0.2-1 N m

@@ -10,7 +10,7 @@ from synchro_ros.model.gearbox import Gearbox
 from synchro_ros.model.gearbox_runner import _Driver, ShiftPlan
 from synchro_ros.model.state import E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IMPACT, X_SL
 
-RUNS = 120
+RUNS = 250
 PRESETS = {'passenger_car_6speed': (20.0, 120.0, 40.0, 100.0),
            'heavy_truck_gearbox': (8.0, 60.0, 100.0, 200.0)}   # output speeds, knob forces
 LEDGERS = (E_CONE, E_DRAG, E_FRIC, E_DAMP, E_IMPACT)

@@ -116,7 +116,7 @@ def test_interlock_never_two_rails_out_of_neutral_under_random_forces():
         box.step(1e-3, u)
         assert box.status == 'running', box.message
         rails = box.rail_positions_m()
-        assert sum(1 for r in rails if abs(r) > box.p.gearbox.neutral_band_m) <= 1
+        assert sum(1 for r in rails if r != 0.0) <= 1
         if any(rails) and box.selector.position_m != y0:
             moved_while_out += 1
         if box.phase == 'engaged':

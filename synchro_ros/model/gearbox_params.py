@@ -45,8 +45,6 @@ class GearboxGroup(_Group):
                                        'rail detent holding an engaged gear, at the sleeve')
     dog_back_taper_deg: float = _p(3.0, 'deg', 0.0, 10.0,
                                    'back taper of the dog flanks: a loaded gear holds itself in')
-    neutral_band_m: float = _p(3e-4, 'm', 1e-5, 5e-3,
-                               'a rail this close to neutral lets the selector move')
     coupling_step_s: float = _p(1e-3, 's', 1e-5, 5e-3,
                                 'step at which clutch, engine and drag torques are updated')
 
