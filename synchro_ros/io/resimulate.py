@@ -9,6 +9,7 @@ signal is reported; a deviation above ``atol + rtol * scale`` (scale: the larges
 magnitude of that signal in the recording) fails.
 """
 
+import bisect
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import Dict, Iterator, List, Optional, Set, Tuple
 
 from synchro_ros.errors import SessionFileError
 from synchro_ros.io import cdr, session_reader, twin_session
+from synchro_ros.io.sensors import JointSensors
 from synchro_ros.model import Command, Scenario, StepResult
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
@@ -117,6 +119,7 @@ def resimulate(path: Path, overrides: Optional[dict] = None,
             states[key] = twin_session.joint_arrays(res.state, res.forces)
         new_reports.extend(res.reports)   # every shift that ended in the step, in order
     result.segments = len(configs)
+    _measure(configs, joints, states)
     _compare_joints(result, joints, states)
     _compare_reports(result, reports, new_reports)
     return result
@@ -210,6 +213,29 @@ def stamp_key(t_s: float) -> int:
 
 def _key(t_s: float) -> int:
     return int(round(t_s / STAMP_MATCH_S))
+
+
+def _measure(configs: list, joints: list, states: dict) -> None:
+    """
+    Pass the re-simulated truth through each segment's recorded sensors, as the twin did.
+
+    The twin measured every sample it published, in order, with fresh sensors at every
+    reset; the recorded samples are those samples, so feeding their re-simulated truth
+    to the same sensors gives the recorded values (to rounding).
+    """
+    configs = sorted(configs, key=lambda c: c['time_offset_s'])
+    offsets = [c['time_offset_s'] for c in configs]
+    segment, sensors = None, None
+    for stamp_ns, *_ in sorted(joints, key=lambda j: j[0]):
+        # A sample stamped at a reset is the old model's last one.
+        k = bisect.bisect_left(offsets, stamp_ns * 1e-9 - STAMP_MATCH_S / 2) - 1
+        if k != segment:
+            segment = k
+            params = configs[k].get('sensor_params') if k >= 0 else None
+            sensors = JointSensors(params) if params is not None else None
+        key = _key(stamp_ns * 1e-9)
+        if sensors is not None and key in states:
+            states[key] = sensors.sense(stamp_ns, *states[key])
 
 
 def _compare_joints(result: ResimulationResult, joints: list, states: dict) -> None:

@@ -25,6 +25,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 from synchro_ros.errors import ConfigError, one_line, SessionFileError, short_repr
 from synchro_ros.io import cdr
 from synchro_ros.io.qos_yaml import QosProfile, to_yaml
+from synchro_ros.io.sensors import JointSensors, SensorParams
 from synchro_ros.model import InitialState, mesh_angle, SynchroParams
 from synchro_ros.model.state import (MAX_SPEED_RAD_S, PHI_SR, TH_D, TH_G, TH_O, V_SL, W_D,
                                      W_G, W_O, W_SR, X_SL)
@@ -73,7 +74,8 @@ def joint_arrays(state: Sequence[float], forces: Mapping[str, float]
 _JOINT_STATE = cdr.JointStateEncoder(JOINT_NAMES)
 
 
-def encode_joints(stamp_ns: int, state: Sequence[float], forces: Mapping[str, float]) -> bytes:
+def encode_joints(stamp_ns: int, state: Sequence[float], forces: Mapping[str, float],
+                  sensors: Optional[JointSensors] = None) -> bytes:
     """
     Return the twin's joint_states message for a model state, as exact CDR.
 
@@ -82,21 +84,32 @@ def encode_joints(stamp_ns: int, state: Sequence[float], forces: Mapping[str, fl
     :param stamp_ns: header stamp [ns].
     :param state: the model state (STATE_NAMES order).
     :param forces: the model forces (FORCE_NAMES keys).
+    :param sensors: the sensors measuring it (None: the true values).
     :return: sensor_msgs/msg/JointState (see :func:`joint_arrays`).
     """
-    return _JOINT_STATE.encode(stamp_ns, *joint_arrays(state, forces))
+    arrays = joint_arrays(state, forces)
+    if sensors is not None:
+        arrays = sensors.sense(stamp_ns, *arrays)
+    return _JOINT_STATE.encode(stamp_ns, *arrays)
 
 
 def encode_config(params: SynchroParams, initial: InitialState,
                   mesh_angle_rad: Optional[float], seed: int, actuation_mode: str,
-                  time_offset_s: float) -> bytes:
-    """Return the ``model_config`` message (JSON in a String)."""
+                  time_offset_s: float, sensors: Optional[SensorParams] = None) -> bytes:
+    """
+    Return the ``model_config`` message (JSON in a String).
+
+    With sensors enabled it carries them (``sensors``: the ``sensors.*`` values), so
+    re-simulation measures the re-simulated truth as the twin did.
+    """
     mesh = mesh_angle.given(mesh_angle_rad)   # NaN: not given (drawn by the model)
     doc = {'model_parameters': params.to_mapping(),
            'initial': {'input_speed_rad_s': initial.input_speed_rad_s,
                        'output_speed_rad_s': initial.output_speed_rad_s},
            'mesh_angle_rad': mesh, 'seed': int(seed), 'actuation_mode': actuation_mode,
            'time_offset_s': time_offset_s}
+    if sensors is not None and sensors.enabled:
+        doc['sensors'] = sensors.to_mapping()
     return cdr.encode_string(json.dumps(doc, sort_keys=True))
 
 
@@ -149,7 +162,21 @@ def decode_config(data: bytes) -> Dict[str, Any]:
                                f'{short_repr(doc.get("actuation_mode"))} is not one of '
                                f'{", ".join(ACTUATION_MODES)}')
     doc['time_offset_s'] = _number(doc.get('time_offset_s'), 'time_offset_s', 0.0)
+    doc['sensor_params'] = _sensors(doc.get('sensors'))
     return doc
+
+
+def _sensors(value: Any) -> Optional[SensorParams]:
+    """Return the recorded sensors (None: joint_states carries the truth)."""
+    if value is None:
+        return None
+    try:
+        if not isinstance(value, dict):
+            raise TypeError('not a mapping')
+        params = SensorParams.from_mapping(value)
+    except (ConfigError, TypeError) as err:
+        raise SessionFileError(f'model_config: sensors {one_line(err, 160)}') from None
+    return params if params.enabled else None
 
 
 def encode_command(t_start_s: float, dt_s: float, knob_force_n: float,

@@ -296,7 +296,7 @@ class TwinNode(Node):
         twin.sim_ns += period_ns
         # Published as exact CDR bytes (io.cdr): 2-3 us to encode, against some 50 us for
         # rclpy's conversion of a JointState; the session records the same bytes.
-        data = encode_joints(twin.sim_ns, result.state, result.forces)
+        data = encode_joints(twin.sim_ns, result.state, result.forces, twin.sensors)
         self.pub_joints.publish(data)
         if active:
             recording.note_joints(data)

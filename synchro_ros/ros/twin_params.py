@@ -16,6 +16,7 @@ from typing import Any, Dict, Iterable, Mapping, Optional, Tuple
 
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_yaml
+from synchro_ros.io.sensors import PREFIX as SENSORS, SENSOR_PARAMS
 from synchro_ros.model import InitialState, param_specs, ParamSpec, SynchroParams
 from synchro_ros.model.state import MAX_SPEED_RAD_S
 
@@ -115,7 +116,8 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
     NodeParam('foxglove.max_rate_hz', 0.0, 'Hz', 0.0, 2000.0,
               'most messages a second the live view sends per channel (latched topics: '
               'all); 0 = every message', applies=START),
-)
+) + tuple(NodeParam(SENSORS + name, default, unit, lo, hi, text, applies=RESET)
+          for name, (default, unit, lo, hi, text) in SENSOR_PARAMS.items())
 
 NODE_PARAM_BY_NAME: Dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
 # Smallest real-time factor above 0: smaller ones would hold the twin still for hours.

@@ -74,7 +74,8 @@ class TwinRecording:
                    'actuation.mode': values['actuation.mode'],
                    'publish_rate_hz': values['publish_rate_hz'],
                    'real_time_factor': values['real_time_factor'],
-                   'node': twin.fqn})
+                   'node': twin.fqn,
+                   'sensors': twin.sensor_params.to_mapping()})
 
     def start(self) -> str:
         """
@@ -137,7 +138,7 @@ class TwinRecording:
         self._write(self._config_topic, twin_session.encode_config(
             twin.model_params, twin.initial,
             scenario(twin.values, twin.initial).mesh_angle_rad, twin.values['seed'],
-            twin.values['actuation.mode'], twin.model_epoch_ns * 1e-9))
+            twin.values['actuation.mode'], twin.model_epoch_ns * 1e-9, twin.sensor_params))
 
     @_guarded
     def note_step(self, t_start_s: float, dt_s: float, knob_force_n: float,

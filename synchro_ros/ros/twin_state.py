@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any, Dict, Mapping, Optional, Tuple
 
 from synchro_ros.errors import ConfigError
+from synchro_ros.io.sensors import JointSensors, SensorParams
 from synchro_ros.model import InitialState, Scenario, Synchronizer, SynchroParams
 from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.twin_core import CommandFilter, RateMeter, RealTimeScheduler
@@ -81,6 +82,9 @@ class TwinState:
     failure: Optional[BaseException] = None
     use_sim_time: bool = False        # the node's ROS time follows /clock
     log_clock: Optional[SaneClock] = None   # session log times (filtered), set by the node
+    # The sensors in force (built at every reset; None: joint_states carries the truth).
+    sensor_params: SensorParams = field(default_factory=SensorParams)
+    sensors: Optional[JointSensors] = None
 
     @classmethod
     def from_values(cls, fqn: str, values: Dict[str, Any]) -> 'TwinState':
@@ -92,8 +96,10 @@ class TwinState:
         :raises ConfigError: if the values cannot build a model.
         """
         model_params, initial, sync = new_model(values)
-        return cls(fqn=fqn, values=values, start_values=dict(values),
+        twin = cls(fqn=fqn, values=values, start_values=dict(values),
                    model_params=model_params, initial=initial, sync=sync)
+        twin.new_sensors()
+        return twin
 
     def rebuild(self) -> None:
         """
@@ -101,10 +107,17 @@ class TwinState:
 
         :raises ConfigError: if they cannot build a model (the state is unchanged).
         """
+        sensor_params = SensorParams.from_mapping(self.values)
         self.model_params, self.initial, self.sync = new_model(self.values)
+        self.new_sensors(sensor_params)
         self.model_epoch_ns = self.sim_ns
         self.commands.clear()
         self.pending_reset = False
+
+    def new_sensors(self, params: Optional[SensorParams] = None) -> None:
+        """Start fresh sensors from ``params`` (default: the ``sensors.*`` values in force)."""
+        self.sensor_params = params or SensorParams.from_mapping(self.values)
+        self.sensors = JointSensors(self.sensor_params) if self.sensor_params.enabled else None
 
     def status_name(self, component: str) -> str:
         """Return a ``/diagnostics`` status name, ``<node name>: <component>`` (ROS usage)."""
