@@ -12,8 +12,8 @@ HIDDEN = {'model.cone.friction_coefficient': 0.112, 'model.input.inertia_kgm2': 
           'model.input.drag_coulomb_nm': 0.29}
 SENSORS = {'sensors.enabled': 'true', 'sensors.speed_noise_rad_s': '0.3',
            'sensors.position_noise_m': '2e-5', 'sensors.force_noise_n': '4.0',
-           'sensors.encoder_pulses_per_rev': '4096', 'sensors.latency_s': '0.004',
-           'sensors.seed': '7'}
+           'sensors.torque_noise_nm': '0.2', 'sensors.encoder_pulses_per_rev': '4096',
+           'sensors.latency_s': '0.004', 'sensors.seed': '7'}
 
 
 def record_plant(directory: pathlib.Path, namespace: str, forces: Sequence[float],

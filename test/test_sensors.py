@@ -36,7 +36,10 @@ def test_noise_is_deterministic_white_and_of_the_given_spread() -> None:
     force = np.array([o[2][2] - 400.0 for o in out_a])
     assert speed.std() == pytest.approx(0.5, rel=0.08)
     assert force.std() == pytest.approx(3.0, rel=0.08)
-    assert all(o[2][0] == 5.0 for o in out_a)    # torques as they are
+    assert all(o[2][0] == 5.0 for o in out_a)    # torques as they are ...
+    torque = JointSensors(SensorParams(True, torque_noise_nm=0.4, seed=9))
+    cone = np.array([torque.sense(*truth(k))[2][0] - 5.0 for k in range(2000)])
+    assert cone.std() == pytest.approx(0.4, rel=0.08)    # ... unless torque noise is on
 
 
 def test_encoder_quantizes_angles_and_differentiates_counts() -> None:

@@ -6,8 +6,9 @@ A pure, seeded and deterministic model of what a rig's instruments would report:
 - ``speed_noise_rad_s``: white noise (standard deviation) on the speeds of the four
   rotating joints (``clutch_gear``, ``synchro_ring``, ``output_shaft``, ``driveline``);
 - ``position_noise_m``: white noise on the sleeve position;
-- ``force_noise_n``: white noise on the sleeve effort (the axial force); the torque
-  efforts of the rotating joints are reported as they are;
+- ``force_noise_n``: white noise on the sleeve effort (the axial force);
+- ``torque_noise_nm``: white noise on the torque efforts of the rotating joints (the
+  cone torque of ``clutch_gear`` and ``synchro_ring``, the driveline torque);
 - ``encoder_pulses_per_rev`` (0 = off): each rotating joint has an encoder of that many
   counts per revolution; angles are reported in whole counts (the ring's relative to the
   hub: its count minus the hub's), speeds are the count difference over the interval
@@ -37,6 +38,8 @@ SENSOR_PARAMS: Dict[str, Tuple[Any, str, Optional[float], Optional[float], str]]
     'speed_noise_rad_s': (0.0, 'rad/s', 0.0, 1000.0, 'white noise (std dev) on the speeds'),
     'position_noise_m': (0.0, 'm', 0.0, 0.1, 'white noise (std dev) on the sleeve position'),
     'force_noise_n': (0.0, 'N', 0.0, 1e5, 'white noise (std dev) on the sleeve force'),
+    'torque_noise_nm': (0.0, 'N*m', 0.0, 1e5, 'white noise (std dev) on the torque '
+                        'efforts'),
     'encoder_pulses_per_rev': (0, '-', 0, 10 ** 7, 'encoder counts per revolution '
                                '(angle and speed quantization); 0 = off'),
     'latency_s': (0.0, 's', 0.0, 1.0, 'delay between measurement and publication'),
@@ -57,6 +60,7 @@ class SensorParams:
     speed_noise_rad_s: float = 0.0
     position_noise_m: float = 0.0
     force_noise_n: float = 0.0
+    torque_noise_nm: float = 0.0
     encoder_pulses_per_rev: int = 0
     latency_s: float = 0.0
     seed: int = 0
@@ -164,6 +168,9 @@ class JointSensors:
             pos[SLEEVE] += p.position_noise_m * gaussian(p.seed, stamp_ns, 5)
         if p.force_noise_n:
             eff[SLEEVE] += p.force_noise_n * gaussian(p.seed, stamp_ns, 6)
+        if p.torque_noise_nm:
+            for i in ROTATING:
+                eff[i] += p.torque_noise_nm * gaussian(p.seed, stamp_ns, 7 + i)
         return pos, vel, eff
 
     def _encode(self, stamp_ns: int, pos: List[float], vel: List[float]) -> None:
