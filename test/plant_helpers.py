@@ -72,7 +72,8 @@ def write_rig_bag(directory: pathlib.Path, forces: Sequence[float],
         store.types['std_msgs/msg/Float64']
     header, stamp = store.types['std_msgs/msg/Header'], store.types['builtin_interfaces/msg/Time']
     params = load_preset('passenger_car', hidden).params
-    sensors = SensorParams(True, speed_noise_rad_s=0.3, position_noise_m=2e-5, seed=3)
+    sensors = SensorParams(True, speed_noise_rad_s=0.3, position_noise_m=2e-5,
+                           torque_noise_nm=0.2, seed=3)
     bag = directory / 'rig_bag'
     dt_ns, t_ns = 1_000_000, 1_000_000_000
     names = ['input_gear', 'ring', 'shift_sleeve', 'main_shaft', 'vehicle']
@@ -97,7 +98,6 @@ def write_rig_bag(directory: pathlib.Path, forces: Sequence[float],
                 k += 1
                 t_ns += dt_ns
                 pos, vel, eff = sense.sense(t_ns, *joint_arrays(sync.y, sync.f))
-                eff[0] += 0.2 * gaussian(5, t_ns, 0)
                 msg = joint_type(header=header(stamp=stamp(sec=t_ns // 10 ** 9,
                                                            nanosec=t_ns % 10 ** 9),
                                                frame_id='rig'),

@@ -108,12 +108,13 @@ def title(result: FitResult) -> str:
 def report(result: FitResult, args: argparse.Namespace) -> str:
     """Return the text report."""
     lines = [f'{result.shifts} shifts, {result.samples} residuals, {result.evaluations} '
-             f'residual and Jacobian evaluations (lag-1 autocorrelation {result.autocorrelation:.2f})', '']
+             'residual and Jacobian evaluations (lag-1 autocorrelation '
+             f'{result.autocorrelation:.2f})', '']
     width = max(len(e.key) for e in result.estimates)
     lines.append(f'{"parameter":{width}}  {"start":>11}  {"estimate":>11}  95 % interval')
     for e in result.estimates:
         lines.append(f'{e.key:{width}}  {e.start:11.5g}  {e.value:11.5g}  '
-                     f'[{e.ci95[0]:.5g}, {e.ci95[1]:.5g}]  '
+                     f'[{e.ci95[0]:.6g}, {e.ci95[1]:.6g}]  '
                      f'(+-{100 * e.relative_half_width:.2f} %)')
     lines += ['', f'{"residual RMS":{width}}  {"before":>11}  {"after":>11}']
     for name, before in result.rms_before.items():
