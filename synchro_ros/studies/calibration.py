@@ -322,7 +322,7 @@ def _intervals(problem: _Problem, res) -> Tuple[List[Estimate], float]:
         value = float(res.x[i] * problem.scale[i])
         half = Z95 * math.sqrt(max(cov[i, i], 0.0)) * problem.scale[i]
         estimates.append(Estimate(key, float(problem.start[i]), value,
-                                  (value - half, value + half)))
+                                  (float(value - half), float(value + half))))
     wide = [e for e in estimates if not e.relative_half_width <= MAX_RELATIVE_CI]
     if wide:
         raise NotIdentifiable(
