@@ -115,3 +115,19 @@ def test_sessions_without_shifts_or_not_mcap_exit_2(tmp_path: pathlib.Path) -> N
     junk.write_bytes(b'not an mcap file at all')
     run = _fit(str(junk), '--fit', 'model.cone.friction_coefficient')
     assert run.returncode == 2 and run.stderr.count('\n') == 1, run.stderr
+
+
+def test_a_synchro_sim_session_whose_force_starts_at_the_reset_fits_exactly(
+        tmp_path: pathlib.Path, capsys) -> None:
+    # The force acts from the reset on (no sample before it): the model starts at the
+    # reset, and noise-free data give the value back to rounding.
+    path = tmp_path / 'sim.mcap'
+    sim = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.sim', '--set',
+                          'model.cone.friction_coefficient=0.11', '--mcap', str(path)],
+                         capture_output=True, text=True, timeout=120)
+    assert sim.returncode == 0, sim.stderr
+    assert main([str(path), '--fit', 'model.cone.friction_coefficient', '--json']) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc['shifts'] == 1 and doc['rms_after'] < 1e-9 < doc['rms_before']
+    assert doc['estimates']['model.cone.friction_coefficient']['value'] == \
+        pytest.approx(0.11, rel=1e-9)

@@ -116,8 +116,10 @@ class MeasuredShift:
     One shift as measured; times from the window start [s].
 
     ``gear_speed`` and ``output_speed`` [rad/s] always; ``sleeve_position`` [m] and
-    ``gear_torque`` [N*m] where measured (else None). ``force_n[k]`` is the knob force
-    from ``t[k]`` to ``t[k + 1]``. ``n_fit`` samples are fitted (up to sync end).
+    ``gear_torque`` [N*m] where measured (else None). The model starts at t = 0: the
+    first sample, or a reset before it (then ``t[0] > 0`` and ``force0_n`` is the knob
+    force until the first sample). ``force_n[k]`` is the knob force from ``t[k]`` to
+    ``t[k + 1]``. ``n_fit`` samples are fitted (up to sync end).
     """
 
     source: str
@@ -129,6 +131,7 @@ class MeasuredShift:
     force_n: np.ndarray
     n_fit: int
     encoder_speed: bool
+    force0_n: float = 0.0
 
 
 @dataclass
@@ -263,8 +266,9 @@ def _cut(series: _Series, fit_map: FitMap, source: str) -> List[MeasuredShift]:
         return []
     shifts, previous_end = [], -math.inf
     for onset, end in _force_spans(f_t, np.abs(f_n) > fit_map.force_threshold_n, t[-1]):
-        floor = max([r for r in series.resets if r <= onset] + [previous_end])
-        shift = _window(series, max(onset - fit_map.pre_s, floor), onset, end,
+        reset = max([r for r in series.resets if r <= onset], default=-math.inf)
+        start = max(onset - fit_map.pre_s, reset, previous_end)
+        shift = _window(series, start, start == reset, onset, end,
                         f'{source}#{len(shifts) + 1}')
         previous_end = end
         if shift is not None:
@@ -294,14 +298,24 @@ def _force_spans(f_t: np.ndarray, on: np.ndarray, t_end: float) -> List[Tuple[fl
     return spans
 
 
-def _window(series: _Series, start: float, onset: float, end: float, source: str
-            ) -> Optional[MeasuredShift]:
+def _force_at(series: _Series, times: np.ndarray) -> np.ndarray:
+    """Return the knob force in force at each time (the last value before; 0 before any)."""
+    idx = np.searchsorted(series.force_t, times + 1e-9, side='right') - 1
+    return np.where(idx >= 0, series.force_n[np.maximum(idx, 0)], 0.0)
+
+
+def _window(series: _Series, start: float, at_reset: bool, onset: float, end: float,
+            source: str) -> Optional[MeasuredShift]:
+    """
+    Return the shift measured in ``[start, end]`` (None if it holds no shift to fit).
+
+    The model starts at the first sample, in neutral; or, when the window starts at a
+    reset of the twin (the model then is in neutral), at the reset itself, which no
+    sample shows (a force applied from the reset on is then fitted too).
+    """
     t = series.t
-    # The first sample after the start: one period past a reset (its first samples may
-    # still show the old model through the sensors' latency).
-    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    keep = np.nonzero((t > start + period) & (t <= end))[0]
-    if len(keep) < 10 or t[keep[0]] >= onset:
+    keep = np.nonzero((t > start) & (t <= end))[0]
+    if len(keep) < 10 or (t[keep[0]] >= onset and not at_reset):
         return None
     sig = {k: v[keep] for k, v in series.signals.items()}
     gear, out = sig['clutch_gear.velocity'], sig['output_shaft.velocity']
@@ -309,14 +323,14 @@ def _window(series: _Series, start: float, onset: float, end: float, source: str
     slip0 = float(np.median(slip[:5]))
     if abs(slip0) < MIN_SLIP_RAD_S:
         return None
+    tk = t[keep]
     synced = np.nonzero(np.abs(slip) < SYNC_END_FRACTION * abs(slip0))[0]
-    synced = synced[t[keep][synced] > onset]
+    synced = synced[tk[synced] > onset]
     if not len(synced):
         return None         # force, but no synchronization: not a shift
     # Up to the sample before: at lock-up the cone torque turns within one sample.
     n_fit = int(synced[0])
-    tk = t[keep]
-    idx = np.searchsorted(series.force_t, tk + 1e-9, side='right') - 1
-    force = np.where(idx >= 0, series.force_n[np.maximum(idx, 0)], 0.0)
-    return MeasuredShift(source, tk - tk[0], gear, out, sig.get('sleeve.position'),
-                         sig.get('clutch_gear.effort'), force, n_fit, series.encoder_speed)
+    t0 = start if at_reset else tk[0]
+    return MeasuredShift(source, tk - t0, gear, out, sig.get('sleeve.position'),
+                         sig.get('clutch_gear.effort'), _force_at(series, tk), n_fit,
+                         series.encoder_speed, float(_force_at(series, np.array([t0]))[0]))

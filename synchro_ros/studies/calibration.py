@@ -114,6 +114,8 @@ def predict(params: SynchroParams, shift: MeasuredShift, w_in: float, w_out: flo
     n = shift.n_fit if n is None else n
     t, force = shift.t, shift.force_n
     sync = Scenario(InitialState(w_in, w_out)).model(params)
+    if t[0] > 0.0:          # from a reset to the first sample
+        sync.advance(float(t[0]), shift.force0_n)
     y, f = sync.y, sync.F
     rows = np.empty((n, 6))
     cone = int(Force.CONE_TORQUE_NM)
@@ -265,12 +267,12 @@ class _Problem:
 
 
 def _at_start(t: np.ndarray, values: np.ndarray) -> float:
-    """Return a line through the first samples, evaluated at the window start."""
+    """Return a line through the first samples, evaluated at the model's start (t = 0)."""
     n = min(10, len(t))
     if n < 2:
         return float(values[0])
     slope, offset = np.polyfit(t[:n], values[:n], 1)
-    return float(offset + slope * t[0])
+    return float(offset)
 
 
 def fit(shifts: Sequence[MeasuredShift], base: SynchroParams, keys: Sequence[str]
