@@ -67,8 +67,9 @@ def test_latency_delays_samples() -> None:
     ('speed_noise_rad_s', -1.0), ('speed_noise_rad_s', math.nan), ('latency_s', 2.0),
     ('encoder_pulses_per_rev', 2.5), ('seed', -1), ('enabled', 1)])
 def test_invalid_sensor_values_are_refused_with_the_name(name: str, value) -> None:
-    with pytest.raises(ConfigError, match=f'sensors.{name}'):
+    with pytest.raises(ConfigError, match=f'sensors.{name}') as err:
         SensorParams(**{name: value})
+    assert repr(value) in str(err.value)
     if name != 'enabled' and not isinstance(value, float) or name == 'latency_s':
         assert 'sensors.' + name in tp.check_node_value('sensors.' + name, value)
 

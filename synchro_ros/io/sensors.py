@@ -99,7 +99,8 @@ def check_value(name: str, value: Any) -> Optional[str]:
             not math.isfinite(value) or not lo <= value <= hi or \
             (isinstance(default, int) and not float(value).is_integer()):
         kind = 'an integer ' if isinstance(default, int) else ''
-        return f'{name} = {value!r} is not {kind}in range [{lo}, {hi}] {unit}'.replace(' -', '')
+        suffix = '' if unit == '-' else f' {unit}'
+        return f'{name} = {value!r} is not {kind}in range [{lo}, {hi}]{suffix}'
     return None
 
 
