@@ -99,3 +99,24 @@ def test_plant_twin_publishes_sensed_values_and_re_simulates(tmp_path: pathlib.P
     diffs = [j[4][2] - states[key].forces['sleeve_force_n'] for j, key in measured
              if key in states]
     assert len(diffs) > 100 and 2.0 < np.std(diffs) < 8.0
+
+
+@pytest.mark.parametrize('name, value', [('sensors.latency_s', 5.0),
+                                         ('sensors.encoder_pulses_per_rev', -3),
+                                         ('sensors.speed_noise_rad_s', -0.1)])
+def test_the_twin_refuses_bad_sensor_parameters_and_takes_good_ones_at_reset(
+        ctx, name, value) -> None:
+    from test_twin_inprocess import make_twin
+    with pytest.raises(ConfigError, match=f'{name} = {value}'):
+        make_twin(ctx, start=False, **{name: value})
+    node = make_twin(ctx, start=False)
+    try:
+        assert node.state.sensors is None
+        from rclpy.parameter import Parameter
+        node.set_parameters([Parameter('sensors.enabled', value=True),
+                             Parameter('sensors.seed', value=5)])
+        assert node.state.sensors is None          # applies at the next reset
+        node.reset()
+        assert node.state.sensors is not None and node.state.sensor_params.seed == 5
+    finally:
+        node.destroy_node()
