@@ -39,7 +39,7 @@ def plant_session(tmp_path_factory) -> pathlib.Path:
 
 
 def test_fit_of_a_plant_twin_session_recovers_its_hidden_parameters(
-        plant_session: pathlib.Path, tmp_path: pathlib.Path) -> None:
+        plant_session: pathlib.Path, tmp_path: pathlib.Path, ctx) -> None:
     out, png = tmp_path / 'calibrated.yaml', tmp_path / 'fit.png'
     run = _fit(str(plant_session), '--fit', KEYS, '--json', '--out', str(out),
                '--plot', str(png))
@@ -53,6 +53,12 @@ def test_fit_of_a_plant_twin_session_recovers_its_hidden_parameters(
     sim = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.sim', '--model', str(out),
                           '--json'], capture_output=True, text=True, timeout=120)
     assert sim.returncode == 0 and json.loads(sim.stdout)['outcome'] == 'engaged'
+    from test_twin_inprocess import make_twin
+    twin = make_twin(ctx, start=False, preset=str(out))
+    try:
+        assert twin.state.model_params.to_mapping() == fitted
+    finally:
+        twin.destroy_node()
 
 
 def test_text_report_prints_intervals_and_rms(plant_session: pathlib.Path, capsys) -> None:
