@@ -14,9 +14,10 @@ from typing import Dict, List, Optional, Sequence
 
 from synchro_ros.console import Parser, pipe_safe
 from synchro_ros.errors import SynchroError
-from synchro_ros.io import session_reader, topic_qos
+from synchro_ros.io import health, session_reader, topic_qos
 
 SHIFT_REPORT_TYPE = 'diagnostic_msgs/msg/DiagnosticStatus'
+HEALTH_TYPE = 'std_msgs/msg/String'
 
 
 def shift_reports(summary: session_reader.SessionSummary) -> List[Dict[str, object]]:
@@ -45,6 +46,25 @@ def shift_reports(summary: session_reader.SessionSummary) -> List[Dict[str, obje
     return reports
 
 
+def health_ledgers(summary: session_reader.SessionSummary) -> Dict[str, Dict[str, object]]:
+    """
+    Return the last health ledger of each twin in a session (channels ``<node>/health``).
+
+    :param summary: the file's summary.
+    :return: channel -> the ledger (``io.health``), or ``{'error': ...}`` if unreadable.
+    """
+    topics = [t.topic for t in summary.topics
+              if t.topic.endswith('/health') and t.type_name == HEALTH_TYPE]
+    ledgers: Dict[str, Dict[str, object]] = {}
+    if topics:
+        for msg in session_reader.iter_messages(summary.path, topics=topics):
+            try:
+                ledgers[msg.topic] = health.decode_message(msg.data)
+            except SynchroError as exc:
+                ledgers[msg.topic] = {'error': str(exc)}
+    return ledgers
+
+
 def summary_dict(summary: session_reader.SessionSummary) -> Dict[str, object]:
     """
     Return the JSON form of a summary, with its shift reports.
@@ -66,6 +86,7 @@ def summary_dict(summary: session_reader.SessionSummary) -> Dict[str, object]:
                     'type_hash': t.type_hash} for t in summary.topics],
         'metadata': summary.metadata,
         'shifts': shift_reports(summary),
+        'health': health_ledgers(summary),
     }
 
 
@@ -101,6 +122,11 @@ def format_text(info: Dict[str, object]) -> str:
                      f'{shift["level"]} {shift["message"]}'.rstrip())
         for key, value in shift['values'].items():
             lines.append(f'      {key}: {value}')
+    for topic, doc in info.get('health', {}).items():
+        lines.append(f'Health:       {topic} (at the end of the session)')
+        for key, value in doc.items():
+            if key not in ('format', 'version'):
+                lines.append(f'  {key}: {value}')
     return '\n'.join(lines)
 
 

@@ -2,12 +2,14 @@
 What a synchro session holds beyond the graph's topics, so it can be re-simulated.
 
 Besides the recorded topics (``joint_states``, ``phase``, ``shift_report``, commands,
-``/diagnostics``), the twin writes two channels of its own into the file (they are
+``/diagnostics``), the twin writes channels of its own into the file (they are
 not published on the graph):
 
 - ``<node>/model_config`` (std_msgs/msg/String, JSON) at the start and at every reset:
   model parameters, initial speeds, mesh angle, seed, actuation mode and the twin's
   simulation time at that reset (``time_offset_s``);
+- ``<node>/health`` (std_msgs/msg/String, JSON): the ring's health ledger
+  (``io.health``) at the start of recording and after every shift;
 - ``<node>/applied_command`` (std_msgs/msg/Float64MultiArray)
   ``[t_start_s, dt_s, knob_force_n, sleeve_velocity_m_s]``: from ``t_start_s`` on, the
   model takes steps of ``dt_s`` with this command until the next record, the next
@@ -46,6 +48,11 @@ def config_topic(node_name: str) -> str:
 def command_topic(node_name: str) -> str:
     """Return the channel of applied commands for a twin node's full name."""
     return node_name.rstrip('/') + '/applied_command'
+
+
+def health_topic(node_name: str) -> str:
+    """Return the channel of the ring's health ledger for a twin node's full name."""
+    return node_name.rstrip('/') + '/health'
 
 
 def joint_arrays(state: Sequence[float], forces: Mapping[str, float]

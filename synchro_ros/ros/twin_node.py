@@ -34,8 +34,10 @@ from synchro_ros.ros import twin_guard
 from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.live_view import LiveView
 from synchro_ros.ros.twin_control import stamp, TwinControl
+from synchro_ros.ros.twin_health import TwinHealth
 from synchro_ros.ros.twin_params_ros import declare_all, expand_topics, topics_reason
 from synchro_ros.ros.twin_recording import TwinRecording
+from synchro_ros.ros.twin_shadow import TwinShadow
 from synchro_ros.ros.twin_state import TwinState
 
 FAST_PERIOD_S = 0.005   # real_time_factor 0: tick period ...
@@ -80,6 +82,10 @@ class TwinNode(Node):
             (lambda: self.state.sim_ns) if values['clock.publish'] else self._ros_now_ns,
             round(values['clock.max_jump_s'] * 1e9))
         self.recording = TwinRecording(self, self.state, self.state.log_clock)
+        self.health = TwinHealth(self, self.state, self.recording)
+        # Shadow mode: the measurement drives the model, commands are not stepped.
+        self.shadow = TwinShadow(self, self.state, self._publish_report) \
+            if values['shadow.enabled'] else None
         self.control = TwinControl(self.state, self.recording, self._publish_phase,
                                    self._schedule, self._now_s, self._topics_reason,
                                    self.get_logger())
@@ -224,6 +230,10 @@ class TwinNode(Node):
 
     def _tick(self) -> None:
         twin = self.state
+        if self.shadow is not None:
+            self.shadow.tick()
+            self._publish_clock()
+            return
         core.take_queued(self._command_subs, Float64, self._offer, qos.COMMAND.depth)
         now = self._now_s()
         if twin.paused or twin.sync.status != 'running':
@@ -310,8 +320,9 @@ class TwinNode(Node):
         self.pub_phase.publish(String(data=phase.public_name))
         self.recording.note_phase(phase.public_name)
 
-    def _publish_report(self, report: dict) -> None:
+    def _publish_report(self, report: dict, peak_temperature_k: Optional[float] = None) -> None:
         twin = self.state
+        self.health.note(report, peak_temperature_k)
         twin.shifts += 1
         summary = report_summary(report)
         twin.last_report_summary = summary
@@ -325,7 +336,11 @@ class TwinNode(Node):
         self.get_logger().info(f'shift {twin.shifts}: {summary}')
 
     def _publish_diagnostics(self) -> None:
-        self.pub_diag.publish(self.live.with_status(self.control.diagnostics()))
+        array = self.control.diagnostics()
+        self.health.add_status(array)
+        if self.shadow is not None:
+            self.shadow.add_status(array)
+        self.pub_diag.publish(self.live.with_status(array))
 
     def close(self) -> None:
         """Stop stepping and recording (finish the file); call before destroying the node."""
@@ -339,4 +354,6 @@ class TwinNode(Node):
         self._loop.stop()
         for _, sub in self._command_subs:
             sub.destroy_when_not_in_use()
+        if self.shadow is not None:
+            self.shadow.destroy()
         super().destroy_node()

@@ -16,6 +16,7 @@ from typing import Any, Dict, Iterable, Mapping, Optional, Tuple
 
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_yaml
+from synchro_ros.io.measured_joints import parse_mapping
 from synchro_ros.model import InitialState, param_specs, ParamSpec, SynchroParams
 from synchro_ros.model.state import MAX_SPEED_RAD_S
 
@@ -115,6 +116,27 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
     NodeParam('foxglove.max_rate_hz', 0.0, 'Hz', 0.0, 2000.0,
               'most messages a second the live view sends per channel (latched topics: '
               'all); 0 = every message', applies=START),
+    NodeParam('shadow.enabled', False, '-', None, None,
+              'shadow mode: follow a measured synchronizer instead of stepping on commands',
+              applies=START),
+    NodeParam('shadow.joint_states_topic', 'measured/joint_states', '-', None, None,
+              'the measured sensor_msgs/JointState', applies=START),
+    NodeParam('shadow.joint_map', ['clutch_gear=clutch_gear', 'sleeve=sleeve',
+                                   'output_shaft=output_shaft'], '-', None, None,
+              'OURS=THEIRS joint names of the measurement', applies=START),
+    NodeParam('shadow.force_topic', '', '-', None, None,
+              'measured knob force (std_msgs/Float64); empty: the measured sleeve effort',
+              applies=START),
+    NodeParam('shadow.cone_torque_from_effort', True, '-', None, None,
+              'the clutch_gear effort is the cone torque (else mu from deceleration)',
+              applies=START),
+    NodeParam('shadow.sync_time_tolerance', 0.15, '-', 0.001, 10.0,
+              'relative sync-time residual beyond which the shadow warns'),
+    NodeParam('shadow.min_friction_coefficient', 0.0, '-', 0.0, 1.0,
+              'a cone friction estimate below this warns (wear, wrong oil)'),
+    NodeParam('health.state_file', '', '-', None, None,
+              'JSON file the health ledger is kept in across restarts (empty: none)',
+              applies=START),
 )
 
 NODE_PARAM_BY_NAME: Dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
@@ -192,6 +214,16 @@ def check_node_value(name: str, value: Any) -> Optional[str]:
         return f'{name} = {value!r} is not a directory path'
     if name == 'foxglove.host' and (not value or any(c.isspace() for c in value)):
         return f'{name} = {value!r} is not a host name or address'
+    if name in ('shadow.joint_states_topic', 'health.state_file') and \
+            (not isinstance(value, str) or '\0' in value):
+        return f'{name} = {value!r} is not a topic or path'
+    if name == 'shadow.joint_map':
+        try:
+            parse_mapping(value)
+        except ConfigError as err:
+            return str(err)
+    if name == 'shadow.joint_states_topic' and not value:
+        return f'{name} = {value!r} is not a topic name'
     if name == 'recording.directory' and not value:
         return f'{name} = {value!r} is not a directory path'
     return None

@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 from synchro_ros.errors import ConfigError
-from synchro_ros.io import cdr, topic_qos, twin_session
+from synchro_ros.io import cdr, health, topic_qos, twin_session
 from synchro_ros.io.session_writer import session_metadata, WriterConfig
 from synchro_ros.ros import twin_params as tp
 from synchro_ros.ros.session_recorder import SessionRecorder
@@ -53,6 +53,8 @@ class TwinRecording:
         self._error = ''
         self._config_topic = twin_session.config_topic(state.fqn)
         self._command_topic = twin_session.command_topic(state.fqn)
+        self._health_topic = twin_session.health_topic(state.fqn)
+        self.health_source: Optional[Callable[[], dict]] = None   # the ledger, if kept
 
     @property
     def state(self) -> str:
@@ -200,6 +202,12 @@ class TwinRecording:
             self._write(topic, cdr.encode_diagnostic_status(level, name, message,
                                                             hardware_id, items))
 
+    @_guarded
+    def note_health(self, doc: dict) -> None:
+        """Write the ring's health ledger (at start of recording and after every shift)."""
+        if self.active and self.health_source is not None:
+            self._write(self._health_topic, health.encode_message(doc))
+
     def _add_own_channels(self) -> None:
         """Register model_config, applied_command and the twin's own publications."""
         own_qos = {'joint_states': ('sensor_msgs/msg/JointState', topic_qos.STREAM_YAML),
@@ -214,6 +222,10 @@ class TwinRecording:
                                        twin_session.CONFIG_QOS)
         self._recorder.add_own_channel(self._command_topic, twin_session.COMMAND_TYPE,
                                        twin_session.COMMAND_QOS)
+        if self.health_source is not None:
+            self._recorder.add_own_channel(self._health_topic, twin_session.CONFIG_TYPE,
+                                           twin_session.CONFIG_QOS)
+            self.note_health(self.health_source())
         # A model already under way cannot be rebuilt from its parameters: the session
         # re-simulates from the next reset then (or from here when nothing ran yet).
         if self._twin.sync.t == 0.0:
