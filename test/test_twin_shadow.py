@@ -1,7 +1,8 @@
 """
 Shadow mode across processes: a plant twin with hidden parameters, a shadow twin beside it.
 
-The plant (``/tsh_plant``, 1 kHz, its cone friction and drag unknown to the shadow)
+The plant (``/tsh_plant``, 1 kHz, sensors on: noise, encoders, latency; its cone friction,
+input inertia and drag unknown to the shadow)
 is commanded by this test; the shadow (``/tsh_shadow``) only listens to the plant's
 ``joint_states``. After 5 shifts the shadow's friction estimate must be within 5 % of
 the plant's; a 20 % friction drop in the plant (set at a reset) must raise the WARN
@@ -23,19 +24,19 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
+from plant_helpers import HIDDEN, SENSORS
 from test_twin_graph import spin_until, start_twin, stop_twin
 
 PLANT, SHADOW = '/tsh_plant', '/tsh_shadow'
-PLANT_MU = 0.093          # hidden from the shadow (its preset has 0.10)
+PLANT_MU = HIDDEN['model.cone.friction_coefficient']   # the shadow's preset has 0.10
 DROPPED_MU = PLANT_MU * 0.8
-MIN_MU = 0.085
+MIN_MU = 0.095
 DISCOVERY_S = 20.0
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-PLANT_PARAMS = ('publish_rate_hz:=1000.0', f'model.cone.friction_coefficient:={PLANT_MU}',
-                'model.input.drag_coulomb_nm:=0.3', 'model.input.drag_viscous_nms:=0.0015',
-                'mesh_angle_rad:=0.05', 'command_timeout_s:=0.0')
+PLANT_PARAMS = ('publish_rate_hz:=1000.0', 'mesh_angle_rad:=0.05', 'command_timeout_s:=0.0',
+                *(f'{k}:={v}' for k, v in {**HIDDEN, **SENSORS}.items()))
 
 
 def shadow_params(state_file: pathlib.Path) -> tuple:
