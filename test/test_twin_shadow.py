@@ -10,6 +10,7 @@ within 2 shifts. The shadow keeps its health ledger in a state file.
 """
 
 import json
+import math
 import pathlib
 import time
 from typing import Callable, Dict, List
@@ -174,3 +175,31 @@ def test_friction_drop_warns_within_2_shifts(rig) -> None:
     assert bench.spin_until(lambda: bench.statuses['synchro_twin: shadow'].level ==
                             DiagnosticStatus.WARN, 3.0)
     assert shadow.poll() is None
+
+
+def test_bad_measurements_are_counted_and_refused(rig) -> None:
+    bench, _, shadow = rig
+    pub = bench.node.create_publisher(JointState, f'{PLANT}/joint_states', 10)
+    assert bench.spin_until(lambda: pub.get_subscription_count() > 0, DISCOVERY_S)
+    names = ['clutch_gear', 'synchro_ring', 'sleeve', 'output_shaft', 'driveline']
+    bad = [JointState(name=names, position=[0.0] * 5, velocity=[math.nan] * 5,
+                      effort=[0.0] * 5),                                   # non-finite
+           JointState(name=names, position=[0.0] * 3, velocity=[0.0] * 5),  # wrong count
+           JointState(name=['a', 'b'], position=[0.0] * 2, velocity=[0.0] * 2,
+                      effort=[0.0] * 2),                                   # joints missing
+           JointState(name=names, position=[0.0] * 5, velocity=[0.0] * 5,
+                      effort=[0.0] * 5)]                                   # stamp 0: backwards
+    for _ in range(3):
+        for msg in bad:
+            pub.publish(msg)
+        bench.spin_until(lambda: False, 0.05)
+
+    def counts() -> Dict[str, int]:
+        status = values(bench.statuses['synchro_twin: shadow'])
+        return {k: int(v) for k, v in status.items() if k.startswith('refused_')}
+    assert bench.spin_until(lambda: counts()['refused_non_finite'] >= 1
+                            and counts()['refused_joints'] >= 2
+                            and counts()['refused_time_backwards'] >= 1, 5.0), counts()
+    followed = len(bench.shadow_reports)
+    bench.shift()                       # still following
+    assert len(bench.shadow_reports) == followed + 1 and shadow.poll() is None
