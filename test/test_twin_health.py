@@ -1,6 +1,8 @@
 """
-The health ledger across twin processes: a restart continues the count, a corrupt state
-file is reported in one line and starts afresh, the session and ``synchro_info`` hold it.
+The health ledger across twin processes.
+
+A restart continues the count, a corrupt state file is reported in one line and starts
+afresh, the session and ``synchro_info`` hold the ledger.
 """
 
 import json

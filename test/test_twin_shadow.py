@@ -16,16 +16,16 @@ import time
 from typing import Callable, Dict, List
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from plant_helpers import HIDDEN, SENSORS
+import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
-from plant_helpers import HIDDEN, SENSORS
 from test_twin_graph import spin_until, start_twin, stop_twin
 
 PLANT, SHADOW = '/tsh_plant', '/tsh_shadow'

@@ -58,7 +58,7 @@ class MeasuredJoints:
     def __init__(self, mapping: Mapping[str, str], need_force: bool = True) -> None:
         self.mapping = dict(mapping)
         self.need_force = need_force
-        self.refused: Dict[str, int] = {r: 0 for r in REASONS}
+        self.refused: Dict[str, int] = dict.fromkeys(REASONS, 0)
         self.taken = 0
         self.last_refusal = ''
         self._last_ns: Optional[int] = None

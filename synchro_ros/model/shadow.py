@@ -157,7 +157,8 @@ class ShadowFollower:
         return out
 
     def _advance(self, shift: _Shift, sample: Sample, drive: float, out: Step) -> None:
-        """Step the model to the sample's time on the force held since the last one.
+        """
+        Step the model to the sample's time on the force held since the last one.
 
         Once the model's shift has ended (its first report) it is held there: its
         prediction of this shift is complete.
@@ -250,7 +251,7 @@ def _diff(a: Optional[float], b: Optional[float]) -> Optional[float]:
 def comparison(index: int, t0: float, outcome: str, model_outcome: str, m: ShiftFigures,
                p: ShiftFigures, rel: Optional[float], model_mu: float,
                trend: Dict[str, Optional[float]], problems: List[str]) -> Dict[str, Any]:
-    """Return the per-shift comparison (the keys of ``shadow/report``, in order)."""
+    """Return the keys and values of ``shadow/report`` for one shift, in order."""
     return {
         'shift': index, 'start_time_s': t0, 'outcome': outcome, 'model_outcome': model_outcome,
         'measured_sync_time_s': m.sync_time_s, 'predicted_sync_time_s': p.sync_time_s,

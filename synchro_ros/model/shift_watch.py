@@ -4,13 +4,14 @@ Find shifts in a measured stream: where one starts, where it ends and how.
 A state machine over samples (time, speeds, sleeve position and force), free of any
 I/O. In neutral the sleeve is near 0 and the shift force small ("quiet"); a shift
 starts with ``debounce`` samples in a row that are not quiet, and its start is the
-last quiet sample before them (the speeds there from a straight line through the quiet
-samples up to it, which averages noise and follows a coasting shaft; a speed jump, as
-at a reset, starts the quiet samples afresh). It ends ``engaged`` when the sleeve stays beyond the engaged position
-for ``debounce`` samples, ``aborted`` when it is back in neutral and quiet for
-``quiet_samples`` (a start that never moved the sleeve is a false start, not a shift),
-``timeout`` after ``max_shift_s``, ``lost`` at a gap in the stream longer than
-``max_gap_s``. After an end the watcher waits for neutral again.
+last quiet sample before them. The speeds there come from a straight line through the
+quiet samples up to it (which averages noise and follows a coasting shaft); a speed
+jump, as at a reset, starts the quiet samples afresh. The shift ends ``engaged`` when
+the sleeve stays beyond the engaged position for ``debounce`` samples, ``aborted``
+when it is back in neutral and quiet for ``quiet_samples`` (a start that never moved
+the sleeve is a false start, not a shift), ``timeout`` after ``max_shift_s``, ``lost``
+at a gap in the stream longer than ``max_gap_s``. After an end the watcher waits for
+neutral again.
 """
 
 from collections import deque
