@@ -10,8 +10,9 @@ reset, 0.3 s in neutral, again) and measures over ``--window`` seconds per round
 
 - CPU share of one core of the shadow and of the reference, and their ratio (goal ≤ 1.5);
 - whether the shadow keeps real time: the rate of measured samples it takes (its
-  ``/diagnostics``) against the rate of the plant's samples seen here, and the lag of each prediction on
-  ``shadow/joint_states`` behind the newest plant sample seen here at that moment
+  ``/diagnostics``) against the rate of the plant's samples seen here, and the lag of
+  each prediction on ``shadow/joint_states`` behind the newest plant sample seen here
+  at that moment
   (p50/p99, ms);
 - shifts followed (``shadow/report``) against shifts commanded.
 
@@ -202,7 +203,7 @@ def main() -> None:
         stop(plant)
     ratio = statistics.mean(r['shadow_cpu'] for r in rows) / statistics.mean(
         r['ref_cpu'] for r in rows)
-    print(f'CPU ratio shadow / today\'s twin at 1 kHz: {ratio:.2f} (goal <= 1.5), '
+    print(f"CPU ratio shadow / today's twin at 1 kHz: {ratio:.2f} (goal <= 1.5), "
           f'{len(rows)} rounds of {args.window:g} s; load {os.getloadavg()[0]:.2f} '
           f'{os.getloadavg()[1]:.2f} on {os.cpu_count()} cores')
 

@@ -11,6 +11,7 @@ import os
 
 import numpy as np
 import pytest
+from synchro_ros.errors import ConfigError
 from synchro_ros.io import cdr, health
 from synchro_ros.io.config import load_preset
 from synchro_ros.io.measured_joints import MeasuredJoints, parse_mapping
@@ -19,7 +20,6 @@ from synchro_ros.model.derived import Derived
 from synchro_ros.model.shadow import ShadowConfig, ShadowFollower, watch_limits
 from synchro_ros.model.shadow_estimate import shift_figures, Trace
 from synchro_ros.model.shift_watch import ShiftWatch
-from synchro_ros.errors import ConfigError
 
 PRESET = load_preset('passenger_car')
 NAMES = ['clutch_gear', 'synchro_ring', 'sleeve', 'output_shaft', 'driveline']
@@ -30,12 +30,18 @@ def params(**changes):
                                       base=PRESET.params)
 
 
-def plant_stream(p, initial, t0, rng, noise=(0.2, 1e-5, 3.0), force=70.0):
-    """Return (samples, report, end time) of one shift: 0.1 s in neutral, then ``force``."""
+def plant_stream(p, initial, t0, rng, noise=(0.2, 1e-5, 3.0), force=70.0, knobs=None):
+    """
+    Return (samples, report, end time) of one shift: 0.1 s in neutral, then ``force``.
+
+    ``knobs``, a list, gets the knob force of each sample.
+    """
     sync = Synchronizer(p, initial, 0.05)
     out, t, report, after = [], t0, None, 0
     while after < 50:
         knob = 0.0 if t - t0 < 0.1 else force
+        if knobs is not None:
+            knobs.append(knob)
         res = sync.step(1e-3, Command(knob))
         t += 1e-3
         y, f = res.state, res.forces
@@ -120,10 +126,11 @@ def test_measured_joint_states_are_validated() -> None:
            cdr.encode_joint_state(3_000_000, names, [0] * 5, [math.nan] * 5, [0] * 5),
            cdr.encode_joint_state(3_000_000, names, [0] * 3, [0] * 5, [0] * 5),
            cdr.encode_joint_state(3_000_000, NAMES, [0] * 5, [0] * 5, [0] * 5),
+           cdr.encode_joint_state(3_000_000, names, [0] * 5, [1e4] * 5, [0] * 5),
            good]
     assert all(joints.take(b) is None for b in bad)
     assert joints.refused == {'malformed': 1, 'non_finite': 1, 'joints': 2,
-                              'time_backwards': 1}
+                              'out_of_range': 1, 'time_backwards': 1}
     with pytest.raises(ConfigError):
         parse_mapping(['ring=x'])
 
@@ -151,3 +158,18 @@ def test_ledger_round_trip_missing_and_corrupt_files(tmp_path) -> None:
         assert fresh.shifts == 0 and 'is corrupt' in note and '\n' not in note
     with pytest.raises(OSError):
         health.save(str(tmp_path / 'missing' / 'ring.json'), ledger)
+
+
+def test_shadow_driven_by_the_knob_force_through_its_linkage() -> None:
+    rng = np.random.default_rng(5)
+    plant = params(**{'cone.friction_coefficient': 0.09})
+    follower = ShadowFollower(PRESET.params, lambda p, i: Synchronizer(p, i, 0.05),
+                              ShadowConfig(drive='knob_force'))
+    knobs = []
+    stream, report, _ = plant_stream(plant, InitialState(300.0, 210.0), 0.0, rng, knobs=knobs)
+    comparisons = [c for c in (follower.offer(s, k).comparison for s, k in zip(stream, knobs))
+                   if c]
+    assert len(comparisons) == 1 and comparisons[0]['model_outcome'] == 'engaged'
+    assert comparisons[0]['cone_friction_coefficient_estimate'] == pytest.approx(0.09, rel=0.05)
+    # the model has 0.10: about 10 % faster than the plant
+    assert -0.15 < comparisons[0]['sync_time_residual_rel'] < -0.05

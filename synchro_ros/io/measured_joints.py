@@ -6,8 +6,10 @@ A peer's message is taken apart from its CDR bytes (:func:`synchro_ros.io.cdr
 ours (``clutch_gear``, ``sleeve``, ``output_shaft``) unless a mapping renames them
 (``OURS=THEIRS``). A message is refused, and counted by its reason, when its bytes do
 not decode (``malformed``), when a needed joint is missing or its arrays do not have
-one entry per name (``joints``), when a needed value is not finite (``non_finite``) or
-when its stamp is not later than the last one taken (``time_backwards``).
+one entry per name (``joints``), when a needed value is not finite (``non_finite``)
+or beyond what a synchronizer does (``out_of_range``: a speed over the model's limit,
+the sleeve beyond 1 m, a force over 1 MN), or when its stamp is not later than the
+last one taken (``time_backwards``).
 """
 
 import math
@@ -15,9 +17,12 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 from synchro_ros.errors import ConfigError, SessionFileError
 from synchro_ros.io import cdr
+from synchro_ros.model.state import MAX_SPEED_RAD_S
 
 NEEDED = ('clutch_gear', 'sleeve', 'output_shaft')
-REASONS = ('malformed', 'joints', 'non_finite', 'time_backwards')
+REASONS = ('malformed', 'joints', 'non_finite', 'out_of_range', 'time_backwards')
+MAX_POSITION_M = 1.0          # a sleeve position beyond is no synchronizer's
+MAX_FORCE_N = 1e6
 # (t_s, gear speed, output speed, sleeve position, sleeve force, cone torque (NaN: none))
 Measured = Tuple[float, float, float, float, float, float]
 
@@ -109,6 +114,14 @@ class MeasuredJoints:
         values = (vel[gear], vel[out], pos[sleeve]) + ((force,) if self.need_force else ())
         if not all(math.isfinite(v) for v in values):
             raise Refused('non_finite', 'a needed value is not finite')
+        if max(abs(vel[gear]), abs(vel[out])) > MAX_SPEED_RAD_S or \
+                abs(pos[sleeve]) > MAX_POSITION_M or \
+                (self.need_force and abs(force) > MAX_FORCE_N):
+            raise Refused('out_of_range', f'a speed beyond {MAX_SPEED_RAD_S:g} rad/s, the '
+                                          f'sleeve beyond {MAX_POSITION_M:g} m or its force '
+                                          f'beyond {MAX_FORCE_N:g} N')
+        if not math.isfinite(torque) or abs(torque) > MAX_FORCE_N:
+            torque = math.nan             # no usable cone torque in this sample
         if self._last_ns is not None and stamp <= self._last_ns:
             raise Refused('time_backwards', f'stamp {stamp * 1e-9:.6f} s is not after '
                                             f'{self._last_ns * 1e-9:.6f} s')

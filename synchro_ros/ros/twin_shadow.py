@@ -23,7 +23,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.type_support import check_is_valid_msg_type
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-from synchro_ros.errors import ConfigError
+from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.io.measured_joints import MeasuredJoints, parse_mapping, REASONS
 from synchro_ros.io.twin_session import encode_joints, format_value
 from synchro_ros.model.shadow import ShadowConfig, ShadowFollower
@@ -74,6 +74,7 @@ class TwinShadow:
                                      need_force=not values['shadow.force_topic'])
         self.follower = self._follower()
         self.knob_force_n = 0.0
+        self.model_errors = 0
         self.level = DiagnosticStatus.OK
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self.pub_joints = node.create_publisher(JointState, 'shadow/joint_states', qos.STREAM,
@@ -150,7 +151,14 @@ class TwinShadow:
                     self.joints.refused['non_finite'] += 1
 
     def _follow(self, sample: tuple, drive: float) -> None:
-        step = self.follower.offer(sample, drive)
+        try:
+            step = self.follower.offer(sample, drive)
+        except SynchroError as err:   # the model refused what it was given: drop the shift
+            self.follower.shift = None
+            self.model_errors += 1
+            self._node.get_logger().error(f'shadow: shift dropped, the model refused the '
+                                          f'measurement: {err}', throttle_duration_sec=1.0)
+            return
         self._twin.sim_ns = round(sample[0] * 1e9)
         for event in step.events:
             self._node.get_logger().info(f'shadow: {event}')
@@ -191,6 +199,7 @@ class TwinShadow:
                   **{f'refused_{r}': self.joints.refused[r] for r in REASONS},
                   'shifts_followed': follower.followed, 'shifts_lost': follower.lost,
                   'false_starts': follower.watch.false_starts,
+                  'model_errors': self.model_errors,
                   'following': follower.shift is not None,
                   'friction_estimates': ' '.join(f'{m:.4f}' for m in follower.estimates),
                   'friction_estimate_mean': trend['mean'],
