@@ -118,7 +118,7 @@ def test_client_subscribes_and_decodes_the_twin_topics(ctx) -> None:
     array = deserialize_message(got['/diagnostics'][0][1], DiagnosticArray)
     statuses = {s.name: s for s in array.status}
     assert set(statuses) == {'synchro_twin: model', 'synchro_twin: recording',
-                             'synchro_twin: live view'}
+                             'synchro_twin: health', 'synchro_twin: live view'}
     assert {s.hardware_id for s in array.status} == {f'{NS}/synchro_twin'}
     live = statuses['synchro_twin: live view']
     assert live.message == f'serving ws://127.0.0.1:{node.live.port}'

@@ -346,6 +346,7 @@ class TwinNode(Node):
         """Stop stepping and recording (finish the file); call before destroying the node."""
         self._loop.stop()
         self.live.stop()
+        self.health.flush()
         with self.state.lock:
             self.recording.stop()
 
