@@ -173,3 +173,22 @@ def test_shadow_driven_by_the_knob_force_through_its_linkage() -> None:
     assert comparisons[0]['cone_friction_coefficient_estimate'] == pytest.approx(0.09, rel=0.05)
     # the model has 0.10: about 10 % faster than the plant
     assert -0.15 < comparisons[0]['sync_time_residual_rel'] < -0.05
+
+
+def test_a_shift_right_at_a_reset_starts_from_the_speeds_after_it() -> None:
+    plant = params(**{'cone.friction_coefficient': 0.09, 'input.drag_coulomb_nm': 0.3})
+    follower = ShadowFollower(PRESET.params, lambda p, i: Synchronizer(p, i, 0.05),
+                              ShadowConfig())
+    t, found = 0.0, []
+    for sync, steps, knob in ((Synchronizer(plant, InitialState(300, 210), 0.05), 1000, 0.0),
+                              (Synchronizer(plant, InitialState(300, 210), 0.05), 400, 70.0)):
+        for _ in range(steps):      # 1 s coasting in neutral, then a reset and 70 N at once
+            r = sync.step(1e-3, Command(knob))
+            t += 1e-3
+            y, f = r.state, r.forces
+            step = follower.offer((t, y[1], y[10], y[5], f['sleeve_force_n'],
+                                   f['cone_torque_nm']), f['sleeve_force_n'])
+            found += [step.comparison] if step.comparison else []
+    assert len(found) == 1
+    assert found[0]['predicted_delta_omega_at_sync_start_rad_s'] == pytest.approx(
+        found[0]['measured_delta_omega_at_sync_start_rad_s'], rel=0.02)

@@ -6,7 +6,8 @@ I/O. In neutral the sleeve is near 0 and the shift force small ("quiet"); a shif
 starts with ``debounce`` samples in a row that are not quiet, and its start is the
 last quiet sample before them. The speeds there come from a straight line through the
 quiet samples up to it (which averages noise and follows a coasting shaft); a speed
-jump, as at a reset, starts the quiet samples afresh. The shift ends ``engaged`` when
+jump, as at a reset, makes the samples before it void (a shift that starts right at a
+jump starts at the first sample after it). The shift ends ``engaged`` when
 the sleeve stays beyond the engaged position for ``debounce`` samples, ``aborted``
 when it is back in neutral and quiet for ``quiet_samples`` (a start that never moved
 the sleeve is a false start, not a shift), ``timeout`` after ``max_shift_s``, ``lost``
@@ -126,24 +127,36 @@ class ShiftWatch:
             return None, None
         return self._armed(s, quiet), None
 
+    def _jumped(self, s: Sample) -> bool:
+        # A jump of a speed from the sample before (a reset of a rig or twin) makes the
+        # samples before it void for the start of a shift.
+        prev = self._loud[-1] if self._loud else self._quiet[-1] if self._quiet else None
+        return prev is not None and max(abs(s[1] - prev[1]), abs(s[2] - prev[2])) > \
+            self.limits.speed_jump_rad_s
+
     def _add_quiet(self, s: Sample) -> None:
-        # A jump of a speed (a reset of a rig or twin in neutral) starts a new quiet run.
-        if self._quiet and max(abs(s[1] - self._quiet[-1][1]),
-                               abs(s[2] - self._quiet[-1][2])) > self.limits.speed_jump_rad_s:
+        if self._jumped(s):
             self._quiet.clear()
         self._quiet.append(s)
 
     def _armed(self, s: Sample, quiet: bool) -> Optional[Start]:
+        if self._jumped(s):
+            self._quiet.clear()
+            self._loud.clear()
         if quiet:
-            self._add_quiet(s)
+            self._quiet.append(s)
             self._loud.clear()
             return None
         self._loud.append(s)
-        if len(self._loud) < self.limits.debounce or not self._quiet:
+        if len(self._loud) < self.limits.debounce:
             return None
-        last = self._quiet[-1]
-        start = Start(last[0], _at(self._quiet, 1, last[0]), _at(self._quiet, 2, last[0]),
-                      [last] + self._loud)
+        if self._quiet:   # from the last quiet sample, its speeds from the quiet run
+            last = self._quiet[-1]
+            start = Start(last[0], _at(self._quiet, 1, last[0]), _at(self._quiet, 2, last[0]),
+                          [last] + self._loud)
+        else:             # loud since a jump: from the first sample after it
+            last = self._loud[0]
+            start = Start(last[0], last[1], last[2], list(self._loud))
         self.state, self._t0, self._run = SHIFTING, last[0], 0
         self._moved = any(abs(q[3]) >= self.limits.start_position_m for q in self._loud)
         self._loud = []
