@@ -137,7 +137,7 @@ def rig(tmp_path_factory):
     finally:
         bench.close()
         print(stop_twin(plant)[-3000:])
-        print(stop_twin(shadow)[-3000:])
+        print(stop_twin(shadow)[-6000:])
 
 
 def test_friction_estimate_within_5_percent_after_5_shifts(rig) -> None:
