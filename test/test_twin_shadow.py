@@ -12,6 +12,8 @@ within 2 shifts. The shadow keeps its health ledger in a state file.
 import json
 import math
 import pathlib
+import subprocess
+import sys
 import time
 from typing import Callable, Dict, List
 
@@ -203,3 +205,15 @@ def test_bad_measurements_are_counted_and_refused(rig) -> None:
     followed = len(bench.shadow_reports)
     bench.shift()                       # still following
     assert len(bench.shadow_reports) == followed + 1 and shadow.poll() is None
+
+
+@pytest.mark.parametrize('param', ['shadow.joint_states_topic:=bad name!',
+                                   "shadow.joint_map:=['ring=y']",
+                                   'shadow.force_topic:=a b'])
+def test_bad_shadow_parameters_exit_2_with_one_line(param: str) -> None:
+    run = subprocess.run([sys.executable, '-m', 'synchro_ros.ros.twin_main', '--ros-args',
+                          '-r', '__ns:=/tsh_bad', '-p', 'shadow.enabled:=true', '-p', param],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2, run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1 and 'Traceback' not in run.stderr
+    assert 'shadow' in run.stderr
