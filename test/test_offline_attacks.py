@@ -93,7 +93,9 @@ def test_model_config_fields_are_validated():
     import json
     doc = json.loads(cdr.decode_string(good_config()))
     for key, value in (('mesh_angle_rad', 'inf'), ('seed', -1), ('seed', True),
-                       ('actuation_mode', 'x'), ('time_offset_s', float('nan'))):
+                       ('actuation_mode', 'x'), ('time_offset_s', float('nan')),
+                       ('stamp_offset_ns', -1), ('stamp_offset_ns', 1.5),
+                       ('stamp_offset_ns', 2 ** 31 * 10 ** 9)):
         bad = dict(doc, **{key: value})
         with pytest.raises(SessionFileError, match=key):
             twin_session.decode_config(cdr.encode_string(json.dumps(bad)))

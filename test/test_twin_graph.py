@@ -181,6 +181,9 @@ def test_publish_rate_follows_publish_rate_hz(twin: Probe) -> None:
     assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 5
     stamps = [s for _, s, _ in window]
     assert all(b - a == pytest.approx(0.004, abs=1e-6) for a, b in zip(stamps, stamps[1:]))
+    # Stamps are ROS time (the wall clock here), not the simulated time from 0: what
+    # tf, message_filters and Foxglove compare with now().
+    assert abs(stamps[-1] - time.time()) < 2.0
 
 
 def test_default_shift_phases_and_report(twin: Probe) -> None:

@@ -406,3 +406,20 @@ def test_two_shifts_ending_in_one_publish_step_publish_two_reports(ctx) -> None:
         assert twin.shifts == 2
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('overrides, ros_time', [
+    ({}, True), ({'stamp.origin': 'zero'}, False), ({'clock.publish': True}, False)])
+def test_stamp_origin(ctx, overrides, ros_time) -> None:
+    node = make_twin(ctx, start=False, **overrides)
+    try:
+        before = time.time_ns()
+        node.start()
+        offset = node.state.stamp_offset_ns
+        if ros_time:     # the node's ROS time at start (the wall clock here)
+            assert before <= offset <= time.time_ns()
+        else:            # the simulated time alone
+            assert offset == 0
+        assert node.state.stamp_ns == offset + node.state.sim_ns
+    finally:
+        node.destroy_node()

@@ -12,7 +12,7 @@ magnitude of that signal in the recording) fails.
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
-from typing import Dict, Iterator, List, Optional, Set, Tuple
+from typing import Dict, Iterator, List, Optional, Sequence, Set, Tuple
 
 from synchro_ros.errors import SessionFileError
 from synchro_ros.io import cdr, session_reader, twin_session
@@ -88,7 +88,10 @@ def _collect(path: Path) -> Tuple[list, list, list, list]:
     # no re-simulated segment (the recording started after it).
     first_ns = min((c['log_time_ns'] for c in by_kind['config']), default=0)
     reports = [values for t_ns, values in by_kind['reports'] if t_ns >= first_ns]
-    return by_kind['config'], by_kind['command'], by_kind['joints'], reports
+    # Header stamps are the stamp offset + simulated time (integers: exact).
+    offset = by_kind['config'][0]['stamp_offset_ns'] if by_kind['config'] else 0
+    joints = [(stamp_ns - offset, *rest) for stamp_ns, *rest in by_kind['joints']]
+    return by_kind['config'], by_kind['command'], joints, reports
 
 
 def resimulate(path: Path, overrides: Optional[dict] = None,
@@ -192,6 +195,11 @@ def session_states(path: Path, keys: Optional[Set[int]] = None,
     :raises SessionFileError: if the file cannot be re-simulated
     """
     configs, commands, joints, _ = _collect(Path(path))
+    return _states(configs, commands, joints, keys, max_steps)
+
+
+def _states(configs: list, commands: list, joints: list, keys: Optional[Set[int]],
+            max_steps: int) -> Dict[int, StepResult]:
     data_end = max((j[0] for j in joints), default=0) * 1e-9
     steps = replay(configs, commands, with_start=True, data_end_s=data_end,
                    max_steps=max_steps)
@@ -201,6 +209,22 @@ def session_states(path: Path, keys: Optional[Set[int]] = None,
         if keys is None or key in keys:
             out[key] = res
     return out
+
+
+def states_at_stamps(path: Path, stamps_ns: Sequence[int],
+                     max_steps: int = MAX_STEPS) -> List[Optional[StepResult]]:
+    """
+    Re-simulate a session; return the step result at each recorded header stamp.
+
+    :param stamps_ns: ``joint_states`` header stamps of the session [ns].
+    :return: one result per stamp, None where no re-simulated step ends there.
+    :raises SessionFileError: if the file cannot be re-simulated
+    """
+    configs, commands, joints, _ = _collect(Path(path))
+    offset = configs[0]['stamp_offset_ns']
+    keys = [_key((s - offset) * 1e-9) for s in stamps_ns]
+    states = _states(configs, commands, joints, set(keys), max_steps)
+    return [states.get(k) for k in keys]
 
 
 def stamp_key(t_s: float) -> int:

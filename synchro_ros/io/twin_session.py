@@ -7,7 +7,9 @@ not published on the graph):
 
 - ``<node>/model_config`` (std_msgs/msg/String, JSON) at the start and at every reset:
   model parameters, initial speeds, mesh angle, seed, actuation mode and the twin's
-  simulation time at that reset (``time_offset_s``);
+  simulation time at that reset (``time_offset_s``) and the stamp of simulated time 0
+  (``stamp_offset_ns``: header stamps are ``stamp_offset_ns`` + simulated time; 0 in
+  files without the key);
 - ``<node>/applied_command`` (std_msgs/msg/Float64MultiArray)
   ``[t_start_s, dt_s, knob_force_n, sleeve_velocity_m_s]``: from ``t_start_s`` on, the
   model takes steps of ``dt_s`` with this command until the next record, the next
@@ -89,17 +91,18 @@ def encode_joints(stamp_ns: int, state: Sequence[float], forces: Mapping[str, fl
 
 def encode_config(params: SynchroParams, initial: InitialState,
                   mesh_angle_rad: Optional[float], seed: int, actuation_mode: str,
-                  time_offset_s: float) -> bytes:
+                  time_offset_s: float, stamp_offset_ns: int = 0) -> bytes:
     """Return the ``model_config`` message (JSON in a String)."""
     mesh = mesh_angle.given(mesh_angle_rad)   # NaN: not given (drawn by the model)
     doc = {'model_parameters': params.to_mapping(),
            'initial': {'input_speed_rad_s': initial.input_speed_rad_s,
                        'output_speed_rad_s': initial.output_speed_rad_s},
            'mesh_angle_rad': mesh, 'seed': int(seed), 'actuation_mode': actuation_mode,
-           'time_offset_s': time_offset_s}
+           'time_offset_s': time_offset_s, 'stamp_offset_ns': int(stamp_offset_ns)}
     return cdr.encode_string(json.dumps(doc, sort_keys=True))
 
 
+MAX_STAMP_NS = 2 ** 31 * 10 ** 9   # a header stamp holds int32 seconds
 MIN_STEP_S = 1e-7        # the shortest step a command record may ask for
 MAX_STEP_S = 1.0
 ACTUATION_MODES = ('force', 'velocity')
@@ -149,6 +152,12 @@ def decode_config(data: bytes) -> Dict[str, Any]:
                                f'{short_repr(doc.get("actuation_mode"))} is not one of '
                                f'{", ".join(ACTUATION_MODES)}')
     doc['time_offset_s'] = _number(doc.get('time_offset_s'), 'time_offset_s', 0.0)
+    offset = doc.get('stamp_offset_ns', 0)
+    if isinstance(offset, bool) or not isinstance(offset, int) or \
+            not 0 <= offset < MAX_STAMP_NS:
+        raise SessionFileError(f'model_config: stamp_offset_ns = {short_repr(offset)} is not '
+                               'an integer in [0, 2**31 s)')
+    doc['stamp_offset_ns'] = offset
     return doc
 
 

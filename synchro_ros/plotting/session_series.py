@@ -5,7 +5,7 @@ Reads ``<ns>/joint_states`` (sleeve position and effort = axial force, clutch_ge
 output_shaft velocity, clutch_gear effort = cone torque), ``<ns>/shift_force`` (knob
 force, held between commands), ``<ns>/phase`` and ``<ns>/shift_report``, decoded by
 :mod:`synchro_ros.io.cdr` (either byte order). Times are the joint states'
-``header.stamp`` (simulation time); phase changes, which carry no stamp, are placed
+``header.stamp``, from the first one in the shift; phase changes, which carry no stamp, are placed
 by their log time on that time base. The twin publishes no ring temperature, so that
 panel stays empty.
 """
@@ -28,7 +28,7 @@ LEAD_S = 0.02     # shown before the first free fly
 class JointSample:
     """One decoded sensor_msgs/msg/JointState."""
 
-    stamp_s: float
+    stamp_ns: int
     name: List[str]
     position: List[float]
     velocity: List[float]
@@ -42,7 +42,7 @@ def decode_joint_state(data: bytes) -> JointSample:
     :raises SessionFileError: for truncated bytes
     """
     stamp_ns, names, position, velocity, effort = cdr.decode_joint_state(data)
-    return JointSample(stamp_ns * 1e-9, names, position, velocity, effort)
+    return JointSample(stamp_ns, names, position, velocity, effort)
 
 
 def _value(text: str) -> Any:
@@ -114,8 +114,9 @@ def from_session(path: str, namespace: Optional[str] = None, shift: int = 1) -> 
     if not joints:
         raise ConfigError(f'{path}: no joint states in shift {shift}')
     log = np.array([t for t, _ in joints], dtype=float)
-    stamp = np.array([j.stamp_s for _, j in joints])
-    t0 = stamp[0]
+    # Relative to the first stamp in integers: a ROS-time stamp (1.8e9 s) as a float
+    # keeps only about 0.2 us.
+    stamp = np.array([(j.stamp_ns - joints[0][1].stamp_ns) * 1e-9 for _, j in joints])
     columns = _joint_columns([j for _, j in joints])
     columns['knob_force_n'] = _held([(t, cdr.decode_float64(d)) for t, d in msgs['shift_force']],
                                     log)
@@ -123,22 +124,21 @@ def from_session(path: str, namespace: Optional[str] = None, shift: int = 1) -> 
     report = None
     if reports:
         report = {k: _value(v) for k, v in reports[shift - 1][1].values}
-    note = _add_resimulated(path, stamp, columns)
-    data = build(stamp - t0, columns, phase_spans(stamp - t0, names), _title(path, shift), report)
+    note = _add_resimulated(path, [j.stamp_ns for _, j in joints], columns)
+    data = build(stamp, columns, phase_spans(stamp, names), _title(path, shift), report)
     data.notes.append(note)
     return data
 
 
-def _add_resimulated(path: str, stamp: np.ndarray, columns: Dict[str, np.ndarray]) -> str:
+def _add_resimulated(path: str, stamps_ns: List[int], columns: Dict[str, np.ndarray]) -> str:
     """Fill ring temperature and the applied knob force from a re-simulation, if possible."""
     from synchro_ros.errors import SynchroError
     from synchro_ros.io import resimulate
     try:
-        states = resimulate.session_states(path, {resimulate.stamp_key(t) for t in stamp})
+        rows = resimulate.states_at_stamps(path, stamps_ns)
     except SynchroError:
         return ('session: ring temperature is not published; knob force = shift_force '
                 'commands held; time = joint_states stamp')
-    rows = [states.get(resimulate.stamp_key(t)) for t in stamp]
     columns['ring_temperature_k'] = np.array(
         [r.value('ring_temperature_k') if r else np.nan for r in rows])
     columns['knob_force_n'] = np.array(

@@ -201,5 +201,5 @@ class TwinControl:
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
         recording = self._recording.diagnostic_status(twin.status_name('recording'))
         array = DiagnosticArray(status=[status, recording])
-        array.header.stamp = stamp(twin.sim_ns)
+        array.header.stamp = stamp(twin.stamp_ns)
         return array

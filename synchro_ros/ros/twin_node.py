@@ -96,6 +96,7 @@ class TwinNode(Node):
             return
         self._started = True
         values = self.state.values
+        self.state.stamp_offset_ns = self._stamp_origin_ns()
         self._publish_phase(self.state.sync.phase)
         self.get_logger().info(
             f'{self.preset.name} twin at {values["publish_rate_hz"]:g} Hz, real-time factor '
@@ -107,6 +108,14 @@ class TwinNode(Node):
         warm_up()
         self.live.start()
         self._loop.start()
+
+    def _stamp_origin_ns(self) -> int:
+        # Header stamps = this + simulated time: the node's ROS time now (wall clock, or
+        # /clock with use_sim_time), so peers comparing stamps with now() see current
+        # ones; integers, so re-simulation stays exact. The twin as the clock: 0.
+        if self.state.values['clock.publish'] or self.state.values['stamp.origin'] == 'zero':
+            return 0
+        return max(0, self.get_clock().now().nanoseconds - self.state.sim_ns)
 
     @property
     def failure(self) -> Optional[BaseException]:
@@ -296,7 +305,7 @@ class TwinNode(Node):
         twin.sim_ns += period_ns
         # Published as exact CDR bytes (io.cdr): 2-3 us to encode, against some 50 us for
         # rclpy's conversion of a JointState; the session records the same bytes.
-        data = encode_joints(twin.sim_ns, result.state, result.forces)
+        data = encode_joints(twin.stamp_offset_ns + twin.sim_ns, result.state, result.forces)
         self.pub_joints.publish(data)
         if active:
             recording.note_joints(data)

@@ -72,6 +72,10 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               'possible'),
     NodeParam('clock.publish', False, '-', None, None,
               'publish /clock (the twin becomes the time source)', applies=START),
+    NodeParam('stamp.origin', 'ros_time', '-', None, None,
+              'header stamps: ros_time = the node clock at start + simulated time; zero = '
+              'simulated time alone (with clock.publish: always simulated time)',
+              ('ros_time', 'zero'), START),
     NodeParam('clock.max_jump_s', 10.0, 's', 1e-3, 1e6,
               'session log times ignore a clock step backwards or forward by more than '
               'this', applies=START),

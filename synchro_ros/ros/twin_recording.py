@@ -137,7 +137,7 @@ class TwinRecording:
         self._write(self._config_topic, twin_session.encode_config(
             twin.model_params, twin.initial,
             scenario(twin.values, twin.initial).mesh_angle_rad, twin.values['seed'],
-            twin.values['actuation.mode'], twin.model_epoch_ns * 1e-9))
+            twin.values['actuation.mode'], twin.model_epoch_ns * 1e-9, twin.stamp_offset_ns))
 
     @_guarded
     def note_step(self, t_start_s: float, dt_s: float, knob_force_n: float,

@@ -71,8 +71,10 @@ class TwinState:
     substeps: int = 1                 # model steps per publish period
     period_ns: int = 0                # simulated time per publish period [ns]
     # Simulated time is its own timeline from 0 (as in other simulators): exact to the
-    # nanosecond in stamps and re-simulation keys; /clock carries it.
+    # nanosecond in re-simulation keys; /clock carries it. Header stamps are
+    # stamp_offset_ns + sim_ns (the node's ROS time at start, see stamp.origin).
     sim_ns: int = 0
+    stamp_offset_ns: int = 0
     model_epoch_ns: int = 0           # simulated time of the last reset [ns]
     paused: bool = False
     pending_reset: bool = False
@@ -105,6 +107,11 @@ class TwinState:
         self.model_epoch_ns = self.sim_ns
         self.commands.clear()
         self.pending_reset = False
+
+    @property
+    def stamp_ns(self) -> int:
+        """Return the header stamp of the simulated time now [ns]."""
+        return self.stamp_offset_ns + self.sim_ns
 
     def status_name(self, component: str) -> str:
         """Return a ``/diagnostics`` status name, ``<node name>: <component>`` (ROS usage)."""
