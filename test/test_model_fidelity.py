@@ -216,7 +216,8 @@ def test_two_shifts_ending_in_one_step_keep_both_reports() -> None:
     # (0.097 s), all inside one 0.1 s step.
     result = _pulled_back_model().step(0.1, Command(knob_force_n=-10.0))
     assert [r['outcome'] for r in result.reports] == ['aborted', 'aborted']
-    first, second = (r['phase_start_s.first_free_fly'] for r in result.reports)
+    first, second = (r['shift_start_s'] for r in result.reports)
+    assert all(r['phase_start_s.first_free_fly'] == 0.0 for r in result.reports)
     assert first < 0.01 < 0.07 < second < 0.104
     assert result.report is result.reports[-1]
 
@@ -226,4 +227,4 @@ def test_simulate_keeps_the_first_of_two_reports_in_one_sample(series: bool) -> 
     profile = StepProfile(-10.0) if series else (lambda t, phase: Command(knob_force_n=-10.0))
     res = simulate(model=_pulled_back_model(), profile=profile, sample_s=0.1)
     assert res.report['outcome'] == 'aborted'
-    assert res.report['phase_start_s.first_free_fly'] < 0.01     # the first shift's
+    assert res.report['shift_start_s'] < 0.01     # the first shift's

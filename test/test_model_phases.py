@@ -130,7 +130,7 @@ def test_velocity_driven_sleeve_moves_at_the_commanded_speed():
                    actuation_mode='velocity', sample_s=1e-4)
     # Free sleeve before the first contact: the servo tracks the command.
     t = res.time_s
-    rows = (t > 0.003) & (t < res.report['phase_start_s.presync'])
+    rows = (t > 0.003) & (t < res.report['shift_start_s'] + res.report['phase_start_s.presync'])
     v = res.states['sleeve_velocity_m_s'][rows]
     assert rows.sum() > 10 and v.mean() == pytest.approx(0.12, rel=0.1)
     assert res.report['peak_sleeve_force_n'] <= pr.params.actuation.max_force_n + 1e-9

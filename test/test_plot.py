@@ -125,7 +125,7 @@ def _session(tmp_path, prefix=''):
             put(writer, 'joint_states', t['sensor_msgs/msg/JointState'](
                 header=header, name=list(JOINT_NAMES), position=np.array(pos),
                 velocity=np.array(vel), effort=np.array(eff)), time_s)
-        end_s = res.report['phase_start_s.engaged']
+        end_s = res.report['shift_start_s'] + res.report['phase_start_s.engaged']
         kv = t['diagnostic_msgs/msg/KeyValue']
         put(writer, 'shift_report', t['diagnostic_msgs/msg/DiagnosticStatus'](
             level=0, name='shift', message='engaged', hardware_id='twin',
@@ -136,7 +136,8 @@ def _session(tmp_path, prefix=''):
 def test_session_diagram_matches_the_simulation(tmp_path):
     path, res = _session(tmp_path, '/sync12')
     data = session_series.from_session(str(path))
-    end = res.report['phase_start_s.engaged'] + session_series.SETTLE_S
+    end = res.report['shift_start_s'] + res.report['phase_start_s.engaged'] + \
+        session_series.SETTLE_S
     keep = res.time_s <= end + 1e-9
     np.testing.assert_allclose(data.time_s, res.time_s[keep], atol=2e-9)
     np.testing.assert_allclose(data.series['sleeve_position_mm'],

@@ -204,6 +204,11 @@ def test_default_shift_phases_and_report(twin: Probe) -> None:
     assert 'phase_start_s.synchronization' in values
     assert values['completed'] == 'true' and values['clash'] == 'false'
     assert 0.0 < float(values['shift_time_s']) < 1.0
+    # Report times relative to the shift start; the start placed on the stamps' timeline
+    # (ROS time: seconds before the report arrived).
+    assert float(values['phase_start_s.first_free_fly']) == 0.0
+    assert float(values['shift_start_s']) > 0.0
+    assert 0 < time.time_ns() - int(values['shift_start_stamp_ns']) < 15 * 10 ** 9
     twin.push(0.0, 0.1)
 
 

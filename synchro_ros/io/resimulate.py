@@ -112,13 +112,16 @@ def resimulate(path: Path, overrides: Optional[dict] = None,
     new_reports: List[Dict[str, object]] = []
     result = ResimulationResult({})
     data_end = max((j[0] for j in joints), default=0) * 1e-9
+    offset = configs[0]['stamp_offset_ns']
     for t_end_s, res in replay(configs, commands, overrides, data_end_s=data_end,
                                max_steps=max_steps):
         result.steps += 1
         key = _key(t_end_s)
         if key in wanted:
             states[key] = twin_session.joint_arrays(res.state, res.forces)
-        new_reports.extend(res.reports)   # every shift that ended in the step, in order
+        zero_ns = offset + round((t_end_s - res.time_s) * 1e9)   # stamp of the segment's 0
+        new_reports.extend(twin_session.with_start_stamp(r, zero_ns)   # every shift that
+                           for r in res.reports)                     # ended, in order
     result.segments = len(configs)
     _compare_joints(result, joints, states)
     _compare_reports(result, reports, new_reports)
@@ -258,7 +261,9 @@ def _compare_reports(result: ResimulationResult, recorded: list, simulated: list
         result.reports_compared += 1
         for key, text in rec.items():
             value = sim.get(key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
+            if isinstance(value, int) and not isinstance(value, bool):
+                same = text == str(value)     # integers (stamps) exactly
+            elif isinstance(value, bool) or not isinstance(value, (int, float)):
                 same = text == ('' if value is None else
                                 str(value).lower() if isinstance(value, bool) else str(value))
             else:

@@ -220,6 +220,21 @@ def parse_value(text: str) -> Any:
     return text
 
 
+def with_start_stamp(report: Mapping[str, Any], zero_stamp_ns: int) -> Dict[str, Any]:
+    """
+    Return the report with ``shift_start_stamp_ns``: the header stamp of its start.
+
+    Report times are relative to the shift start (``phase_start_s.*``) or to the model's
+    reset (``shift_start_s``); this key places the shift on the stamps' timeline.
+
+    :param report: a shift report of the model.
+    :param zero_stamp_ns: the header stamp of the model's time 0 (its last reset) [ns].
+    """
+    out = dict(report)
+    out['shift_start_stamp_ns'] = zero_stamp_ns + round(report['shift_start_s'] * 1e9)
+    return out
+
+
 def report_items(report: Mapping[str, Any]) -> List[Tuple[str, str]]:
     """
     Return the report as (key, text) pairs, report keys first in their order.

@@ -17,7 +17,7 @@ REPORT_KEYS = (
     'specific_friction_work_j_mm2',
     'peak_friction_power_w', 'mean_friction_power_w', 'ring_temperature_rise_k',
     'blocking_margin', 'blocking_condition_holds', 'energy_balance_error',
-    'final_delta_omega_rad_s')
+    'final_delta_omega_rad_s', 'shift_start_s')
 
 _LOSSES = (E_CONE, E_DRAG, E_FRIC, E_DAMP, E_IMPACT)
 
@@ -144,8 +144,11 @@ def assemble(f: ShiftFigures) -> Dict[str, Any]:
         'energy_balance_error': f.energy_balance_error,
         'final_delta_omega_rad_s': f.final_delta_omega_rad_s,
     }
+    # Phase starts relative to the shift's start; the start itself in run time.
+    t0 = starts.get('first_free_fly', 0.0)
+    report['shift_start_s'] = t0
     for name, t in starts.items():
-        report[f'phase_start_s.{name}'] = t
+        report[f'phase_start_s.{name}'] = t - t0
     return report
 
 

@@ -25,6 +25,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
+from synchro_ros.io import twin_session
 from synchro_ros.io.twin_session import encode_joints, report_items, report_summary
 from synchro_ros.model import Command, Phase, Synchronizer
 from synchro_ros.model.simulate import warm_up
@@ -322,6 +323,7 @@ class TwinNode(Node):
     def _publish_report(self, report: dict) -> None:
         twin = self.state
         twin.shifts += 1
+        report = twin_session.with_start_stamp(report, twin.stamp_offset_ns + twin.model_epoch_ns)
         summary = report_summary(report)
         twin.last_report_summary = summary
         level = qos.outcome_level(report.get('outcome', ''))
