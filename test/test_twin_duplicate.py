@@ -17,8 +17,9 @@ def test_duplicate_check_matches_fully_qualified_names() -> None:
                         ('synchro_twin', '/a'), ('probe', '/')]) == ''
     refusal = check.found([('synchro_twin', '/a'), ('synchro_twin', '/a')])
     assert '/a/synchro_twin is already on the graph' in refusal and '\n' not in refusal
-    assert core.parse_args(['--allow-duplicate', '--namespaces', '/x']) == (['/x'], True)
-    assert core.parse_args([]) == (None, False)
+    assert core.parse_args(['--allow-duplicate', '--namespaces', '/x']) == (['/x'], True, False)
+    assert core.parse_args(['--lifecycle']) == (None, False, True)
+    assert core.parse_args([]) == (None, False, False)
 
 
 def test_a_second_twin_of_the_same_name_exits_2_unless_allowed() -> None:

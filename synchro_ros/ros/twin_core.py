@@ -291,15 +291,16 @@ def take_queued(subscriptions: List[Tuple[str, Any]], msg_type: Any,
                 offer(kind, taken[0].data)
 
 
-def parse_args(extra: List[str]) -> Tuple[Optional[List[str]], bool]:
+def parse_args(extra: List[str]) -> Tuple[Optional[List[str]], bool, bool]:
     """
-    Return the namespaces (see :func:`parse_namespaces`) and ``--allow-duplicate``.
+    Return the namespaces (see :func:`parse_namespaces`), ``--allow-duplicate``, ``--lifecycle``.
 
     :param extra: the non-ROS arguments.
     :raises ValueError: for anything else.
     """
-    allow = '--allow-duplicate' in extra
-    return parse_namespaces([a for a in extra if a != '--allow-duplicate']), allow
+    flags = ('--allow-duplicate', '--lifecycle')
+    return (parse_namespaces([a for a in extra if a not in flags]),
+            '--allow-duplicate' in extra, '--lifecycle' in extra)
 
 
 def parse_namespaces(extra: List[str]) -> Optional[List[str]]:

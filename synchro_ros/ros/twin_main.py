@@ -22,26 +22,34 @@ from synchro_ros.ros import twin_guard
 from synchro_ros.ros.twin_node import TwinNode
 
 USAGE = ('usage: synchro_twin [--help] [--namespaces /NS1,/NS2,...] [--allow-duplicate] '
+         '[--lifecycle] '
          '[--ros-args '
          '-p NAME:=VALUE ... -r __ns:=/NAMESPACE --params-file FILE]\n'
          '--namespaces runs one twin per namespace in this process (one executor).\n'
          '--allow-duplicate runs even if a node of the same name is on the graph.\n'
+         '--lifecycle makes each twin a managed node: it steps and publishes once '
+         'configured and activated (lifecycle_msgs services).\n'
          'The synchronizer digital twin. Parameters and topics: README.md, '
          'docs/interfaces.md.')
 
 
-def make_twins(namespaces: Optional[List[str]]) -> List[TwinNode]:
+def make_twins(namespaces: Optional[List[str]], lifecycle: bool = False) -> List[TwinNode]:
     """
     Construct one twin per namespace (one twin without namespaces); none started.
 
     :param namespaces: the namespaces of ``--namespaces``, or None.
+    :param lifecycle: managed nodes (:class:`~synchro_ros.ros.twin_lifecycle.LifecycleTwin`).
     :return: the nodes.
     :raises SynchroError: for an invalid parameter (the nodes built so far destroyed).
     """
     nodes: List[TwinNode] = []
+    kind = TwinNode
+    if lifecycle:
+        from synchro_ros.ros.twin_lifecycle import LifecycleTwin
+        kind = LifecycleTwin
     try:
         for namespace in namespaces or [None]:
-            nodes.append(TwinNode() if namespace is None else TwinNode(namespace=namespace))
+            nodes.append(kind() if namespace is None else kind(namespace=namespace))
     except (SynchroError, _rclpy.RCLError):
         for node in nodes:
             node.close()
@@ -58,7 +66,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(USAGE)
         return 0
     try:
-        namespaces, allow_duplicate = core.parse_args(extra)
+        namespaces, allow_duplicate, lifecycle = core.parse_args(extra)
     except ValueError as err:
         print(f'synchro_twin: {err}', file=sys.stderr)
         return 2
@@ -71,14 +79,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
-        nodes = make_twins(namespaces)
+        nodes = make_twins(namespaces, lifecycle)
     except (SynchroError, _rclpy.RCLError) as err:
         # RCLError: rcl cannot make the node (e.g. security asked of a DDS without it).
         print(f'synchro_twin: {" ".join(str(err).split())}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     for node in nodes:
-        node.start()
+        if lifecycle:     # started by its activation; the last shutdown ends the process
+            node.when_finalized(lambda: all(n.finalized for n in nodes) and stop.set())
+        else:
+            node.start()
     executor = SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)

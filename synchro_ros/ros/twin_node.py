@@ -236,7 +236,7 @@ class TwinNode(Node):
         twin = self.state
         core.take_queued(self._command_subs, Float64, self._offer, qos.COMMAND.depth)
         now = self._now_s()
-        if twin.paused or twin.sync.status != 'running':
+        if twin.paused or twin.inactive or twin.sync.status != 'running':
             self._publish_clock()
             return
         force, velocity = twin.commands.current(now)
@@ -272,6 +272,7 @@ class TwinNode(Node):
         # lock off: the tick's command and schedule still hold.
         twin = self.state
         return (sync is twin.sync and sync.status == 'running' and not twin.paused
+                and not twin.inactive
                 and sched is twin.scheduler and not self._loop.stopping)
 
     def _advance(self, command: Command) -> bool:

@@ -77,6 +77,7 @@ class TwinState:
     stamp_offset_ns: int = 0
     model_epoch_ns: int = 0           # simulated time of the last reset [ns]
     paused: bool = False
+    inactive: bool = False            # a lifecycle twin outside its active state: holds
     pending_reset: bool = False
     shifts: int = 0
     last_report_summary: str = ''
