@@ -23,7 +23,7 @@ TEST_ENV := AMENT_PREFIX_PATH=$(abspath $(VENV)) \
 DEPS_STAMP := $(VENV)/.synchro_deps.stamp
 WARM_UP := from synchro_ros.model.simulate import warm_up; warm_up()
 INSTALL_STAMP := $(VENV)/.synchro_install.stamp
-PACKAGE_SOURCES := $(shell find synchro_ros config foxglove resource -type f \
+PACKAGE_SOURCES := $(shell find synchro_ros config foxglove resource launch -type f \
 	\( -name '*.py' -o -name '*.yaml' -o -name '*.json' -o -path 'resource/*' \) \
 	-not -path '*/__pycache__/*' 2>/dev/null)
 

@@ -46,13 +46,14 @@ def _read_version() -> str:
 
 
 def _data_files() -> list:
-    """Return the data_files list: ament index marker, package.xml, presets."""
+    """Return the data_files list: ament index marker, package.xml, presets, launch."""
     # Paths are relative to the source tree: pip and colcon run setup.py from there.
     files = [
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),
         ('share/' + PACKAGE_NAME + '/config', sorted(glob('config/*.yaml'))),
     ]
+    files.append(('share/' + PACKAGE_NAME + '/launch', sorted(glob('launch/*.launch.py'))))
     foxglove = sorted(glob('foxglove/*.json'))
     if foxglove:
         files.append(('share/' + PACKAGE_NAME + '/foxglove', foxglove))

@@ -97,6 +97,7 @@ def test_pip_install_layout() -> None:
     assert root / 'share/ament_index/resource_index/packages/synchro_ros' in installed
     for preset in sorted((REPO_ROOT / 'config').glob('*.yaml')):
         assert root / 'share' / 'synchro_ros' / 'config' / preset.name in installed
+    assert root / 'share/synchro_ros/launch/synchro_twin.launch.py' in installed
 
 
 def test_share_dir_holds_package_xml() -> None:
