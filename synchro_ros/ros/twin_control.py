@@ -23,6 +23,7 @@ from synchro_ros.ros.twin_state import new_model, TwinState
 
 RATE_PARAMS = frozenset({'publish_rate_hz', 'physics.max_step_s', 'real_time_factor'})
 COMMAND_PARAMS = frozenset({'command_timeout_s', 'command.max_knob_force_n',
+                            'command.position_gain_1_s', 'model.sleeve.travel_m',
                             'command.max_sleeve_velocity_m_s'})
 
 

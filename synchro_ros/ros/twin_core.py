@@ -213,11 +213,22 @@ class CommandFilter:
     :param max_knob_force_n: largest accepted abs(knob force) [N].
     :param max_sleeve_velocity_m_s: largest accepted abs(sleeve velocity) [m/s].
     :param timeout_s: a command older than this falls back to zero; 0 = never.
+    :param max_sleeve_position_m: largest accepted sleeve position target [m] (the
+        smallest is 0, neutral).
+    :param position_gain_1_s: the position servo's gain: sleeve velocity commanded per
+        metre of position error [1/s].
+
+    A sleeve position target (``joint_commands``) is held by a position loop around
+    the velocity servo: at each tick the velocity command is ``position_gain_1_s`` x
+    (target - sleeve position), within +-``max_sleeve_velocity_m_s``. A velocity
+    command ends it; a position target ends a held velocity command.
     """
 
     max_knob_force_n: float = 1000.0
     max_sleeve_velocity_m_s: float = 1.0
     timeout_s: float = 0.5
+    max_sleeve_position_m: float = 9.0e-3
+    position_gain_1_s: float = 40.0
     received: int = 0
     rejected: int = 0
     timeouts: int = 0
@@ -225,38 +236,63 @@ class CommandFilter:
     sleeve_velocity_m_s: float = 0.0
     _force_at: Optional[float] = None
     _velocity_at: Optional[float] = None
+    sleeve_position_m: Optional[float] = None   # the position target, None: none
+    _position_at: Optional[float] = None
     last_rejection: str = ''
 
-    def offer(self, kind: str, value: float, wall_s: float) -> bool:
+    def offer(self, kind: str, value: float, wall_s: float, source: str = '') -> bool:
         """
         Take a command if it is valid.
 
-        :param kind: ``force`` or ``velocity``.
-        :param value: the commanded value [N] or [m/s].
+        :param kind: ``force``, ``velocity`` or ``position``.
+        :param value: the commanded value [N], [m/s] or [m].
         :param wall_s: steady-clock time of reception [s].
+        :param source: the topic named in a rejection (default: the kind's own topic).
         :return: True if accepted; False if rejected (counted, never applied).
         """
         self.received += 1
+        topic = source or {'force': 'shift_force', 'velocity': 'sleeve_velocity'}.get(kind, kind)
+        if kind == 'position':
+            if not (math.isfinite(value) and 0.0 <= value <= self.max_sleeve_position_m):
+                return self.refuse(f'{topic} position = {value!r} m rejected (range 0 .. '
+                                   f'{self.max_sleeve_position_m} m)')
+            self.sleeve_position_m, self._position_at = float(value), wall_s
+            self.sleeve_velocity_m_s, self._velocity_at = 0.0, None
+            return True
         limit = self.max_knob_force_n if kind == 'force' else self.max_sleeve_velocity_m_s
         unit = 'N' if kind == 'force' else 'm/s'
         if not math.isfinite(value) or abs(value) > limit:
-            self.rejected += 1
-            topic = 'shift_force' if kind == 'force' else 'sleeve_velocity'
-            self.last_rejection = f'{topic} = {value!r} {unit} rejected (limit +-{limit} {unit})'
-            return False
+            return self.refuse(f'{topic} = {value!r} {unit} rejected (limit +-{limit} {unit})')
         if kind == 'force':
             self.knob_force_n, self._force_at = float(value), wall_s
         else:
             self.sleeve_velocity_m_s, self._velocity_at = float(value), wall_s
+            self.sleeve_position_m = self._position_at = None
         return True
 
-    def current(self, wall_s: float) -> Tuple[float, float]:
+    def refuse(self, reason: str) -> bool:
+        """Count a rejected command (already counted as received) and keep its reason."""
+        self.rejected += 1
+        self.last_rejection = reason
+        return False
+
+    def current(self, wall_s: float, sleeve_x_m: float = 0.0) -> Tuple[float, float]:
         """
         Return (knob force, sleeve velocity) at ``wall_s``, zeroing stale commands.
 
         :param wall_s: steady-clock time [s].
+        :param sleeve_x_m: the sleeve position now [m] (for a position target).
         :return: the command to apply.
         """
+        if self._position_at is not None:
+            if self.timeout_s > 0.0 and wall_s - self._position_at > self.timeout_s:
+                self.sleeve_position_m = self._position_at = None
+                self.sleeve_velocity_m_s = 0.0
+                self.timeouts += 1
+            else:
+                v_max = self.max_sleeve_velocity_m_s
+                v = self.position_gain_1_s * (self.sleeve_position_m - sleeve_x_m)
+                self.sleeve_velocity_m_s = max(-v_max, min(v_max, v))
         if self.timeout_s > 0.0:
             if self._force_at is not None and wall_s - self._force_at > self.timeout_s:
                 self.knob_force_n, self._force_at = 0.0, None
@@ -270,6 +306,7 @@ class CommandFilter:
         """Drop the held command (at reset)."""
         self.knob_force_n = self.sleeve_velocity_m_s = 0.0
         self._force_at = self._velocity_at = None
+        self.sleeve_position_m = self._position_at = None
 
 
 def take_queued(subscriptions: List[Tuple[str, Any]], msg_type: Any,

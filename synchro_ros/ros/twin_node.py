@@ -29,10 +29,12 @@ from synchro_ros.io import twin_session
 from synchro_ros.io.twin_session import encode_joints, report_items, report_summary
 from synchro_ros.model import Command, Phase, Synchronizer
 from synchro_ros.model.simulate import warm_up
+from synchro_ros.model.state import X_SL
 from synchro_ros.ros import qos
 from synchro_ros.ros import twin_core as core
 from synchro_ros.ros import twin_guard
 from synchro_ros.ros import twin_params as tp
+from synchro_ros.ros.joint_commands import JointCommands
 from synchro_ros.ros.live_view import LiveView
 from synchro_ros.ros.twin_control import stamp, TwinControl
 from synchro_ros.ros.twin_params_ros import declare_all, expand_topics, topics_reason
@@ -172,6 +174,14 @@ class TwinNode(Node):
                 (kind, _rclpy.Subscription(self.handle, Float64, topic,
                                            qos.COMMAND.get_c_qos_profile()))
                 for kind, topic in (('force', 'shift_force'), ('velocity', 'sleeve_velocity'))]
+        self.joint_commands = JointCommands(self, self._raw_subscription)
+
+    def _raw_subscription(self, msg_type: Any, topic: str) -> Any:
+        # A subscription outside the executor, taken by the stepping thread.
+        check_is_valid_msg_type(msg_type)
+        with self.handle:
+            return _rclpy.Subscription(self.handle, msg_type, topic,
+                                       qos.COMMAND.get_c_qos_profile())
 
     def _make_callbacks(self) -> None:
         control, recording = self.control, self.recording
@@ -236,10 +246,12 @@ class TwinNode(Node):
         twin = self.state
         core.take_queued(self._command_subs, Float64, self._offer, qos.COMMAND.depth)
         now = self._now_s()
+        self.joint_commands.take(twin.commands, twin.values['actuation.mode'], now,
+                                 qos.COMMAND.depth)
         if twin.paused or twin.inactive or twin.sync.status != 'running':
             self._publish_clock()
             return
-        force, velocity = twin.commands.current(now)
+        force, velocity = twin.commands.current(now, float(twin.sync.y[X_SL]))
         command = self._command
         if (force, velocity) != (command.knob_force_n, command.sleeve_velocity_m_s):
             command = self._command = Command(knob_force_n=force, sleeve_velocity_m_s=velocity)
@@ -351,4 +363,5 @@ class TwinNode(Node):
         self._loop.stop()
         for _, sub in self._command_subs:
             sub.destroy_when_not_in_use()
+        self.joint_commands.destroy()
         super().destroy_node()

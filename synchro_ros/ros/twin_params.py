@@ -86,6 +86,9 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
     NodeParam('command.max_sleeve_velocity_m_s', 1.0, 'm/s', 1e-3, 100.0,
               'sleeve_velocity commands beyond +-this are rejected; at run time only '
               'lowered'),
+    NodeParam('command.position_gain_1_s', 40.0, '1/s', 0.1, 1e4,
+              'joint_commands position targets: sleeve velocity commanded per metre of '
+              'position error (velocity actuation)'),
     NodeParam('actuation.mode', 'force', '-', None, None,
               'force: knob force through the linkage; velocity: sleeve velocity servo',
               ('force', 'velocity'), RESET),

@@ -128,3 +128,5 @@ class TwinState:
         self.commands.max_knob_force_n = self.values['command.max_knob_force_n']
         self.commands.max_sleeve_velocity_m_s = self.values['command.max_sleeve_velocity_m_s']
         self.commands.timeout_s = self.values['command_timeout_s']
+        self.commands.position_gain_1_s = self.values['command.position_gain_1_s']
+        self.commands.max_sleeve_position_m = self.values['model.sleeve.travel_m']
