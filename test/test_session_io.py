@@ -254,7 +254,12 @@ def test_time_budget_flush_and_truncated_recovery(tmp_path):
     assert (299 * 10_000_000 - report.last_log_time_ns) / 1e9 <= cfg.max_loss_s
     with AnyReader([report.path]) as reader:
         assert sum(1 for _ in reader.messages()) == report.message_count
-    assert session_reader.read_summary(report.path).metadata == {}
+    # Only the rosbag2 record the recovering writer adds, counting what it recovered.
+    metadata = session_reader.read_summary(report.path).metadata
+    assert set(metadata) == {'rosbag2'}
+    import yaml
+    doc = yaml.safe_load(metadata['rosbag2']['serialized_metadata'])
+    assert doc['message_count'] == report.message_count
 
 
 def test_recover_cli_and_header_only_file(tmp_path):

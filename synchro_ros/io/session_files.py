@@ -78,6 +78,9 @@ class WriterConfig:
     :param split_duration_s: start a new file past this log-time span; 0 = never.
     :param fsync: ``os.fsync`` after each flush (survives a machine crash too).
     :param prefix: file name prefix.
+    :param bag_folder: write the session as a rosbag2 bag folder (``<directory>/<name>/``
+        with ``<name>_0.mcap``, ``<name>_1.mcap`` ... and ``metadata.yaml``); always so
+        when the session may split.
     """
 
     directory: Path
@@ -88,6 +91,7 @@ class WriterConfig:
     split_duration_s: float = 0.0
     fsync: bool = True
     prefix: str = 'synchro'
+    bag_folder: bool = False
 
     def __post_init__(self) -> None:
         """Validate the fields; raise ConfigError naming the bad one."""
@@ -105,6 +109,11 @@ class WriterConfig:
                               f'{self.split_size_bytes} B, {self.split_duration_s} s')
         if not _NAME_RE.fullmatch(self.prefix):
             raise ConfigError(f'file prefix must be a plain name, got {self.prefix!r}')
+
+    @property
+    def folder(self) -> bool:
+        """Return True when sessions are written as bag folders (asked, or splitting)."""
+        return self.bag_folder or self.split_size_bytes > 0 or self.split_duration_s > 0
 
 
 def validate_file_name(name: str) -> str:

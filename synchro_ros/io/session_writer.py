@@ -24,6 +24,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, Writer
 
 from synchro_ros.errors import SessionFileError
 from synchro_ros.io import msg_schema
+from synchro_ros.io import rosbag2_metadata as rosbag2
 from synchro_ros.io.msg_schema import SCHEMA_ENCODING
 from synchro_ros.io.session_files import (COMPRESSIONS, create_session_file,  # noqa: F401
                                           MESSAGE_ENCODING, METADATA_NAME, PROFILE,
@@ -72,6 +73,8 @@ class SessionWriter:
         self._error = ''
         self._unflushed_since: Optional[float] = None
         self._file_start_ns: Optional[int] = None
+        self._folder: Optional[Path] = None     # the bag folder, None: plain files
+        self._stats: List[rosbag2.FileStats] = []
         self.message_count = 0
 
     # -- lifecycle ---------------------------------------------------------------
@@ -100,6 +103,11 @@ class SessionWriter:
         return self._files[-1] if self._files else None
 
     @property
+    def bag_folder(self) -> Optional[Path]:
+        """Return the session's bag folder (with metadata.yaml), None for plain files."""
+        return self._folder
+
+    @property
     def files(self) -> List[Path]:
         """Return every file of the session, in order."""
         return list(self._files)
@@ -114,6 +122,9 @@ class SessionWriter:
         if self._state != 'new':
             raise SessionFileError(f'session writer already {self._state}')
         try:
+            if self._config.folder:
+                self._folder = rosbag2.create_bag_folder(self._config.directory,
+                                                         self._base_name())
             self._open_file()
         except SessionFileError as exc:
             self._fail(str(exc))
@@ -194,6 +205,7 @@ class SessionWriter:
                 self._open_file()
             if self._file_start_ns is None:
                 self._file_start_ns = log_time_ns
+            self._stats[-1].note(topic, log_time_ns)
             self._writer.add_message(
                 self._channel_ids[topic], log_time_ns, data,
                 log_time_ns if publish_time_ns is None else publish_time_ns,
@@ -265,9 +277,15 @@ class SessionWriter:
             info.topic, MESSAGE_ENCODING, schema_id, info.channel_metadata)
 
     def _open_file(self) -> None:
-        path, stream = create_session_file(self._config.directory, self._base_name(),
-                                           self._files, self._allow_suffix or bool(self._files))
+        if self._folder is not None:     # rosbag2's names: <bag>_0.mcap, <bag>_1.mcap ...
+            path, stream = create_session_file(
+                self._folder, f'{self._folder.name}_{len(self._files)}', self._files, False)
+        else:
+            path, stream = create_session_file(self._config.directory, self._base_name(),
+                                               self._files,
+                                               self._allow_suffix or bool(self._files))
         self._files.append(path)
+        self._stats.append(rosbag2.FileStats(path.name))
         self._stream = stream
         with self._guard():
             self._writer = Writer(stream, chunk_size=self._config.chunk_size_bytes,
@@ -284,7 +302,10 @@ class SessionWriter:
         self._file_start_ns = None
 
     def _close_file(self) -> None:
+        topics = {t: (i.type_name, i.channel_metadata) for t, i in self._topics.items()}
         with self._guard():
+            self._writer.add_metadata(rosbag2.RECORD_NAME, rosbag2.mcap_record(self._stats,
+                                                                               topics))
             self._writer.finish()
             self._stream.flush()
             if self._config.fsync:
@@ -293,6 +314,8 @@ class SessionWriter:
         self._writer = None
         self._stream = None
         self._unflushed_since = None
+        if self._folder is not None:     # after every file: up to date if a later one dies
+            rosbag2.write_metadata_yaml(self._folder, self._stats, topics)
 
     def _base_name(self) -> str:
         if self._name is not None:

@@ -43,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='start a new file past this size [MB]; 0 = never')
     parser.add_argument('--split-duration-s', type=float, default=0.0,
                         help='start a new file past this duration [s]; 0 = never')
+    parser.add_argument('--bag-folder', action='store_true',
+                        help='write a rosbag2 bag folder (NAME/NAME_0.mcap ... and '
+                        'metadata.yaml); always so when splitting')
     parser.add_argument('--no-fsync', action='store_true',
                         help='do not fsync after each flush (page cache only)')
     return parser
@@ -59,7 +62,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         config = WriterConfig(directory=args.output_dir, compression=args.compression,
                               max_loss_s=args.max_loss_s,
                               split_size_bytes=int(args.split_size_mb * 1e6),
-                              split_duration_s=args.split_duration_s, fsync=not args.no_fsync)
+                              split_duration_s=args.split_duration_s, fsync=not args.no_fsync,
+                              bag_folder=args.bag_folder)
     except ConfigError as exc:
         print(f'synchro_record: {exc}', file=sys.stderr)
         return 2

@@ -110,6 +110,9 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               "the twin's own, /diagnostics and those given at start"),
     NodeParam('recording.compression', 'zstd', '-', None, None,
               'chunk compression of session files', ('zstd', 'lz4', 'none')),
+    NodeParam('recording.bag_folder', False, '-', None, None,
+              'write each session as a rosbag2 bag folder (NAME/NAME_0.mcap and '
+              'metadata.yaml), from the next start of recording'),
     NodeParam('recording.max_loss_s', 1.0, 's', 0.01, 3600.0,
               'most recorded data a crash may lose (chunks are flushed at half of it)'),
     NodeParam('foxglove.enabled', False, '-', None, None,

@@ -93,7 +93,8 @@ class TwinRecording:
                 raise ConfigError(reason)
             config = WriterConfig(directory=values['recording.directory'],
                                   compression=values['recording.compression'],
-                                  max_loss_s=values['recording.max_loss_s'])
+                                  max_loss_s=values['recording.max_loss_s'],
+                                  bag_folder=values['recording.bag_folder'])
             wanted = {self._node.resolve_topic_name(t) for t in values['recording.topics']}
             # The twin's own publications go into the file straight from the tick, as the
             # exact CDR a subscriber receives (io.cdr); the rest comes through raw
