@@ -66,7 +66,7 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=_data_files(),
     python_requires='>=3.10',
-    install_requires=['numpy', 'numba', 'scipy', 'mcap', 'pyyaml'],
+    install_requires=['numpy', 'numba', 'mcap', 'pyyaml'],
     # cluster: --dask for batches; live: the Foxglove live view of synchro_twin.
     extras_require={'plot': ['matplotlib'], 'cluster': ['dask', 'distributed'],
                     'live': ['foxglove-sdk']},

@@ -35,8 +35,8 @@ def generate_launch_description() -> LaunchDescription:
     params = [{'use_sim_time': PythonExpression(
                    ["'", LaunchConfiguration('use_sim_time'), "'.lower() == 'true'"]),
                'params_file': LaunchConfiguration('params_file')}]
-    common = dict(package='synchro_ros', executable='synchro_twin', name='synchro_twin',
-                  namespace=namespace, parameters=params, output='screen')
+    common = {'package': 'synchro_ros', 'executable': 'synchro_twin', 'name': 'synchro_twin',
+              'namespace': namespace, 'parameters': params, 'output': 'screen'}
     return LaunchDescription([
         *(DeclareLaunchArgument(name, default_value=default, description=text)
           for name, default, text in ARGUMENTS),

@@ -3,16 +3,17 @@
 import configparser
 import pathlib
 
-import ament_flake8
-from ament_flake8.main import main_with_errors
 import pytest
 
+ament_flake8 = pytest.importorskip('ament_flake8', reason='ament_flake8 (requirements-dev.txt, '
+                                   'or ros-jazzy-ament-flake8) runs the lint')
+main_with_errors = pytest.importorskip('ament_flake8.main').main_with_errors
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 # Explicit paths, so virtual environments and colcon's build/install/log directories
 # in the tree are never linted. Missing entries (benchmarks/ before it has code) are
 # skipped.
-LINT_PATHS = ('synchro_ros', 'test', 'benchmarks', 'setup.py')
+LINT_PATHS = ('synchro_ros', 'test', 'benchmarks', 'launch', 'setup.py')
 
 # Additions to the ament configuration for checks of flake8-builtins releases newer
 # than that configuration, and why:

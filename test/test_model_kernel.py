@@ -194,3 +194,31 @@ def test_one_profile_builder_for_force_and_velocity_actuation():
                         sleeve_velocity_m_s=0.2) == VelocityProfile(0.2)
     with pytest.raises(ConfigError, match='profile'):
         make_profile('sine', 70.0)
+
+
+def test_cold_cache_is_announced_once_with_the_compile_time(tmp_path, monkeypatch, capsys):
+    import types
+    from synchro_ros.model import stepper
+
+    def fake_dispatcher(name, index):
+        cache_file = types.SimpleNamespace(_index_path=str(index))
+        return types.SimpleNamespace(__qualname__=name, _cache=types.SimpleNamespace(
+            _cache_file=cache_file))
+    (tmp_path / 'warm.nbi').write_text('')
+    cold = [fake_dispatcher('warm', tmp_path / 'warm.nbi'),
+            fake_dispatcher('cold', tmp_path / 'cold.nbi'), 3]
+    assert jit.cold_entry_points(cold) == ['cold']
+    warm = [stepper.advance, stepper.advance_samples]
+    assert jit.cold_entry_points(warm) == []          # make install warmed them
+    compiled = []
+    monkeypatch.setattr(jit, '_first_use_checked', False)
+    monkeypatch.setattr(jit, 'COMPILED', True)
+    jit.compile_once_noting(cold, lambda: compiled.append(1))
+    jit.compile_once_noting(cold, lambda: compiled.append(1))    # once a process
+    err = capsys.readouterr().err.splitlines()
+    assert compiled == [1] and len(err) == 2
+    assert err[0].startswith('synchro_ros: compiling the numba kernel, about')
+    assert 'once' in err[0] and err[1].startswith('synchro_ros: kernel compiled in ')
+    monkeypatch.setattr(jit, '_first_use_checked', False)
+    jit.compile_once_noting(warm, lambda: compiled.append(1))    # warm: silent
+    assert compiled == [1] and capsys.readouterr().err == ''

@@ -59,7 +59,8 @@ def test_package_xml() -> None:
 def test_install_requires_has_no_ros_package() -> None:
     """Check that ROS packages stay out of install_requires (they come from ROS)."""
     requires = _setup_keywords()['install_requires']
-    assert set(requires) >= {'numpy', 'scipy', 'mcap', 'pyyaml'}
+    assert set(requires) >= {'numpy', 'numba', 'mcap', 'pyyaml'}
+    assert 'scipy' not in requires      # benchmarks only (requirements-dev.txt)
     assert not [r for r in requires if r.lower().startswith(ROS_REQUIREMENT_PREFIXES)]
 
 
@@ -74,11 +75,14 @@ def test_console_script_target_exists(name: str) -> None:
 
 
 def _installed_distribution() -> importlib.metadata.Distribution:
-    """Return the non-editable installed distribution, or skip the test."""
-    try:
-        dist = importlib.metadata.distribution('synchro_ros')
-    except importlib.metadata.PackageNotFoundError:
-        pytest.skip('synchro_ros is not installed (run `make install`)')
+    """Return the non-editable pip-installed distribution, or skip the test."""
+    # pip's .dist-info (INSTALLER = pip), not the .egg-info colcon's build leaves beside
+    # the sources (found first when the tests run from there, as `colcon test` does).
+    dists = [d for d in importlib.metadata.distributions(name='synchro_ros')
+             if (d.read_text('INSTALLER') or '').strip() == 'pip']
+    if not dists:
+        pytest.skip('synchro_ros is not pip-installed (run `make install`)')
+    dist = dists[0]
     direct_url = dist.read_text('direct_url.json')
     if direct_url and json.loads(direct_url).get('dir_info', {}).get('editable'):
         pytest.skip('synchro_ros is installed editable: no data files to check')

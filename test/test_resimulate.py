@@ -8,8 +8,6 @@ import sys
 from mcap.reader import make_reader
 from mcap.writer import Writer
 import pytest
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import get_typestore, Stores
 from synchro_ros.errors import SessionFileError
 from synchro_ros.io import cdr, twin_session
 from synchro_ros.io.config import load_preset
@@ -17,7 +15,11 @@ from synchro_ros.io.offline_session import write_simulation
 from synchro_ros.io.resimulate import resimulate
 from synchro_ros.model import simulate, StepProfile
 
-STORE = get_typestore(Stores.ROS2_JAZZY)
+ROSBAGS = ('rosbags (requirements-dev.txt) is the independent reader these tests '
+           'compare with')
+AnyReader = pytest.importorskip('rosbags.highlevel', reason=ROSBAGS).AnyReader
+typesys = pytest.importorskip('rosbags.typesys', reason=ROSBAGS)
+STORE = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
 
 
 def _padded(data):

@@ -4,10 +4,10 @@ import subprocess
 import sys
 
 import pytest
-import yaml
 from synchro_ros.io import cdr, rosbag2_metadata, session_reader
 from synchro_ros.io.qos_yaml import QosProfile, to_yaml
 from synchro_ros.io.session_writer import SessionWriter, WriterConfig
+import yaml
 
 rosbags = pytest.importorskip('rosbags.rosbag2', reason='rosbags (requirements-dev.txt) '
                               'is the independent reader these tests compare with')

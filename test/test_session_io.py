@@ -15,10 +15,7 @@ import subprocess
 import sys
 
 from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
 import pytest
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from synchro_ros.cli import info as info_cli
 from synchro_ros.errors import SessionFileError
 from synchro_ros.io import msg_schema, session_reader, session_writer
@@ -27,7 +24,14 @@ from synchro_ros.io.session_writer import SessionWriter, WriterConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / 'fixtures' / 'rosbag2'
-STORE = get_typestore(Stores.ROS2_JAZZY)
+ROSBAGS = ('rosbags (requirements-dev.txt) is the independent reader these tests '
+           'compare with')
+AnyReader = pytest.importorskip('rosbags.highlevel', reason=ROSBAGS).AnyReader
+typesys = pytest.importorskip('rosbags.typesys', reason=ROSBAGS)
+DecoderFactory = pytest.importorskip(
+    'mcap_ros2.decoder', reason='mcap-ros2-support (requirements-dev.txt) is the second '
+    'independent decoder').DecoderFactory
+STORE = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
 TYPES = ['std_msgs/msg/String', 'sensor_msgs/msg/JointState',
          'diagnostic_msgs/msg/DiagnosticStatus', 'diagnostic_msgs/msg/DiagnosticArray',
          'rosgraph_msgs/msg/Clock', 'std_msgs/msg/Float64']
@@ -92,8 +96,8 @@ def _write_session(directory: Path, compression: str = 'zstd', count: int = 20,
 @pytest.mark.parametrize('type_name', TYPES)
 def test_schema_parses_to_rosbags_types_with_installed_hash(type_name):
     """Our schema text gives rosbags the types whose RIHS01 is the installed hash."""
-    store = get_typestore(Stores.EMPTY)
-    store.register(get_types_from_msg(msg_schema.message_definition(type_name), type_name))
+    store = typesys.get_typestore(typesys.Stores.EMPTY)
+    store.register(typesys.get_types_from_msg(msg_schema.message_definition(type_name), type_name))
     assert store.hash_rihs01(type_name) == msg_schema.type_hash(type_name)
     assert STORE.hash_rihs01(type_name) == msg_schema.type_hash(type_name)
 

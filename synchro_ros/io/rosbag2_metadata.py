@@ -15,9 +15,8 @@ import os
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Sequence
 
-import yaml
-
 from synchro_ros.errors import SessionFileError
+import yaml
 
 RECORD_NAME = 'rosbag2'
 VERSION = 9                  # rosbag2 Jazzy's metadata version

@@ -8,7 +8,9 @@ compiles it ahead (every kernel module imports this one, so it imports none of t
 
 import hashlib
 import pathlib
-from typing import Callable
+import sys
+import time
+from typing import Callable, Iterable
 
 try:
     from numba import config as _config, njit as _njit
@@ -53,6 +55,55 @@ def drop_stale_cache(directory: pathlib.Path = _HERE) -> bool:
 
 if COMPILED:
     drop_stale_cache()
+
+
+# Measured for the first compile of the whole kernel: 25 s on an idle 2-core machine,
+# nearly 2 min on a loaded one.
+COMPILE_ESTIMATE = 'about 30 s to 2 min'
+_first_use_checked = False
+
+
+def cold_entry_points(entry_points: Iterable) -> list:
+    """
+    Return those of the kernel's entry points that have no cache index yet.
+
+    :param entry_points: numba dispatchers called from Python (helpers compiled only
+        into their callers never get an index of their own).
+    :return: the names of those numba would compile on their first call.
+    """
+    cold = []
+    for dispatcher in entry_points:
+        cache = getattr(dispatcher, '_cache', None)
+        index = getattr(getattr(cache, '_cache_file', None), '_index_path', None)
+        if index is not None and not pathlib.Path(index).exists():
+            cold.append(getattr(dispatcher, '__qualname__', repr(dispatcher)))
+    return cold
+
+
+def compile_once_noting(entry_points: Iterable, warm_up: Callable[[], None]) -> None:
+    """
+    On the first model of the process: if the kernel's cache is cold, say so and compile.
+
+    Prints one line to stderr before (``compiling the numba kernel, ... once``) and one
+    after (how long it took), then ``warm_up()`` compiles every entry point, so no later
+    step stalls on a compile. Nothing is printed when the cache is warm or numba is
+    absent.
+
+    :param entry_points: the kernel's entry points (numba dispatchers) to check.
+    :param warm_up: compiles every entry point (a short simulation).
+    """
+    global _first_use_checked
+    if _first_use_checked or not COMPILED:
+        return
+    _first_use_checked = True
+    if not cold_entry_points(entry_points):
+        return
+    print(f'synchro_ros: compiling the numba kernel, {COMPILE_ESTIMATE}, once (cached for '
+          'later runs)', file=sys.stderr, flush=True)
+    start = time.monotonic()
+    warm_up()
+    print(f'synchro_ros: kernel compiled in {time.monotonic() - start:.0f} s',
+          file=sys.stderr, flush=True)
 
 
 def kernel(fn: Callable = None, inline: bool = False) -> Callable:

@@ -19,7 +19,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from synchro_ros.errors import ConfigError, ModelFault
-from synchro_ros.model import budget, energy, layout as L, mesh_angle, stepper
+from synchro_ros.model import budget, energy, jit, layout as L, mesh_angle, stepper
 from synchro_ros.model.derived import Derived
 from synchro_ros.model.dynamics import mesh_arc, rhs
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par
@@ -85,6 +85,7 @@ class Synchronizer:
         self.P = L.pack_params(self.p, self.d, self.velocity_mode)
         self.MU = L.mu_table(self.d)
         self.S = np.empty((stepper.N_SCRATCH, N_STATE))
+        jit.compile_once_noting((stepper.advance, stepper.advance_samples, rhs), _warm_up)
         self.transitions = Transitions(self, self.p, self.d, self.j_hub_ring)
         self.reset(initial if initial is not None else InitialState(), mesh_angle_rad, seed)
 
@@ -394,3 +395,9 @@ class Synchronizer:
         self.mesh_angle_used_rad = angle
         self.mesh_offset_rad = angle - (self.y[TH_O] - self.y[TH_G])
         self.mesh_situation = classify_mesh(self.d, self._mesh_arc(self.y))
+
+
+def _warm_up() -> None:
+    """Compile every kernel entry point (``simulate.warm_up``, imported when needed)."""
+    from synchro_ros.model.simulate import warm_up
+    warm_up()

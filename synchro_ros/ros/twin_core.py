@@ -364,7 +364,7 @@ def parse_namespaces(extra: List[str]) -> Optional[List[str]]:
 
 def settle_gc() -> None:
     """Freeze the heap built so far out of the collector; collect young objects less often."""
-    # After setup (rclpy, numpy, scipy, the model) the heap holds some 10^5 long-lived
+    # After setup (rclpy, numpy, numba, the model) the heap holds some 10^5 long-lived
     # objects; a full collection walks them all and shows as a multi-millisecond pause
     # in the 1 kHz stream. Freeze them out of the collector and collect the young
     # generations less often (the tick allocates little that forms cycles).
