@@ -7,32 +7,45 @@ Prints the median over ``--runs`` of:
 - ``import cli``: importing ``synchro_sim``'s module (numpy, numba, the model);
 - ``kernel load``: the first model built and one short shift (numba loading the cached
   kernel), beyond the import;
-- ``synchro_sim``: one default shift, process start to exit;
+- ``synchro_sim``: one default shift, process start to exit (wall, and CPU time, which
+  the machine's load moves less);
 - ``twin ready``: ``synchro_twin`` process start to the first ``joint_states`` a probe
   receives (``--no-twin`` skips it);
 
 and which heavy modules the kernel load pulled in (scipy: numba's BLAS check), each
 against its goal (synchro_sim <= 0.8 s, twin <= 2 s) as a ratio. Run from any
 directory: every child runs with ``-P`` from ``/``, so the installed copy is measured.
+Twice: as installed here, and with scipy and coverage hidden from the children (what a
+venv from requirements.txt is: scipy is only for the benchmarks, coverage comes with
+the dev tools; numba imports both when they are there, scipy for its BLAS check).
 
     python benchmarks/bench_startup.py [--runs 5] [--no-twin]
 """
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
 import time
 
-GOALS_S = {'synchro_sim': 0.8, 'twin ready': 2.0}
+GOALS_S = {'synchro_sim': 0.8, 'synchro_sim CPU': 0.8, 'twin ready': 2.0}
 PY = [sys.executable, '-P']
 
 
-def _timed(cmd, env=None) -> float:
+def _timed(cmd) -> float:
     start = time.perf_counter()
-    subprocess.run(cmd, cwd='/', env=env, stdout=subprocess.DEVNULL, check=True)
+    subprocess.run(cmd, cwd='/', stdout=subprocess.DEVNULL, check=True)
     return time.perf_counter() - start
+
+
+def _cpu_s(cmd) -> float:
+    """Return the CPU time (user + system) of running ``cmd``: what load does not move."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run(cmd, cwd='/', stdout=subprocess.DEVNULL, check=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def _inner(code: str) -> str:
@@ -40,14 +53,23 @@ def _inner(code: str) -> str:
                           text=True).stdout.strip()
 
 
+def _main_of(module: str, prefix: str, *args: str) -> list:
+    """Return the command running ``module``'s main() after ``prefix`` (a variant)."""
+    return PY + ['-c', f'{prefix}import sys; from {module} import main; '
+                 f'sys.exit(main({list(args)!r}))']
+
+
+VARIANTS = (('as installed', ''),
+            ('like a requirements.txt venv: no scipy, no coverage',
+             "import sys; sys.modules['scipy'] = sys.modules['coverage'] = None; "))
 KERNEL = ('import time, sys; t = time.perf_counter(); import synchro_ros.cli.sim; '
           'u = time.perf_counter(); from synchro_ros.model.simulate import warm_up; '
           'warm_up(); v = time.perf_counter(); '
           "print(u - t, v - u, ','.join(m for m in ('scipy', 'coverage', 'rclpy') "
-          'if m in sys.modules))')
+          'if sys.modules.get(m) is not None))')
 
 
-def twin_ready_s() -> float:
+def twin_ready_s(prefix: str) -> float:
     """Return the time from starting synchro_twin to the first joint_states received."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -60,8 +82,8 @@ def twin_ready_s() -> float:
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     start = time.perf_counter()
-    proc = subprocess.Popen(PY + ['-m', 'synchro_ros.ros.twin_main', '--ros-args', '-r',
-                                  '__ns:=/bench_startup'], cwd='/',
+    proc = subprocess.Popen(_main_of('synchro_ros.ros.twin_main', prefix, '--ros-args', '-r',
+                                     '__ns:=/bench_startup'), cwd='/',
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         while not got and time.perf_counter() - start < 60.0:
@@ -75,35 +97,42 @@ def twin_ready_s() -> float:
         rclpy.try_shutdown(context=ctx)
 
 
+def measure(prefix: str, runs: int, twin: bool) -> tuple:
+    """Return the samples of every row and the heavy modules the kernel pulled in."""
+    rows = {'python': [], 'import cli': [], 'kernel load': [], 'synchro_sim': [],
+            'synchro_sim CPU': [], 'twin ready': []}
+    pulled = ''
+    for _ in range(runs):
+        rows['python'].append(_timed(PY + ['-c', prefix + 'pass']))
+        imp, load, pulled = (_inner(prefix + KERNEL).split(' ') + [''])[:3]
+        rows['import cli'].append(float(imp))
+        rows['kernel load'].append(float(load))
+        rows['synchro_sim'].append(_timed(_main_of('synchro_ros.cli.sim', prefix)))
+        rows['synchro_sim CPU'].append(_cpu_s(_main_of('synchro_ros.cli.sim', prefix)))
+        if twin:
+            rows['twin ready'].append(twin_ready_s(prefix))
+    return rows, pulled
+
+
 def main() -> None:
     """Measure and print the medians."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--runs', type=int, default=5)
     parser.add_argument('--no-twin', action='store_true')
     args = parser.parse_args()
-    env = dict(os.environ)
-    rows = {'python': [], 'import cli': [], 'kernel load': [], 'synchro_sim': [],
-            'twin ready': []}
-    pulled = ''
-    sim = os.path.join(os.path.dirname(sys.executable), 'synchro_sim')
-    for _ in range(args.runs):
-        rows['python'].append(_timed(PY + ['-c', 'pass']))
-        imp, load, pulled = (_inner(KERNEL).split(' ') + [''])[:3]
-        rows['import cli'].append(float(imp))
-        rows['kernel load'].append(float(load))
-        rows['synchro_sim'].append(_timed([sim], env))
-        if not args.no_twin:
-            rows['twin ready'].append(twin_ready_s())
     print(f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores, '
           f'{args.runs} runs, medians')
-    for name, values in rows.items():
-        if not values:
-            continue
-        med = statistics.median(values)
-        goal = GOALS_S.get(name)
-        extra = f'  goal {goal:g} s, ratio {med / goal:.2f}' if goal else ''
-        print(f'{name:12s} {med:7.3f} s  (min {min(values):.3f}){extra}')
-    print(f'modules loaded with the kernel: {pulled or "none of scipy, coverage, rclpy"}')
+    for variant, prefix in VARIANTS:
+        rows, pulled = measure(prefix, args.runs, not args.no_twin)
+        print(f'-- {variant} (modules loaded with the kernel: '
+              f'{pulled or "none of scipy, coverage, rclpy"})')
+        for name, values in rows.items():
+            if not values:
+                continue
+            med = statistics.median(values)
+            goal = GOALS_S.get(name)
+            extra = f'  goal {goal:g} s, ratio {med / goal:.2f}' if goal else ''
+            print(f'{name:15s} {med:7.3f} s  (min {min(values):.3f}){extra}')
 
 
 if __name__ == '__main__':
