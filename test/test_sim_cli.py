@@ -59,6 +59,11 @@ def test_human_report_and_help():
     assert out.returncode == 0
     assert 'mesh_situation' in out.stdout and 'straight' in out.stdout
     assert 'phase timeline:' in out.stdout
+    # One boolean spelling everywhere: as the twin's shift_report and the CSV files.
+    values = dict(line.split(None, 1) for line in out.stdout.splitlines()
+                  if line and not line.startswith(' ') and len(line.split(None, 1)) == 2)
+    assert values['completed'] == 'true' and values['clash'] == 'false'
+    assert 'True' not in out.stdout and 'False' not in out.stdout
     assert _sim('--help').returncode == 0
 
 

@@ -83,13 +83,22 @@ def write_csv(path: str, result: SimulationResult) -> None:
 
 
 def format_report(report: Dict[str, Any], events: List[Any]) -> str:
-    """Return the report as aligned ``key  value`` lines, then the phase timeline."""
+    """
+    Return the report as aligned ``key  value`` lines, then the phase timeline.
+
+    Spelled as on the graph (``shift_report``) and in CSV: booleans ``true``/``false``,
+    missing values empty; floats to 6 significant digits.
+    """
     lines = []
     width = max(len(k) for k in report)
     for key, value in report.items():
         if isinstance(value, float):
             value = f'{value:.6g}'
-        lines.append(f'{key:<{width}}  {value}')
+        elif isinstance(value, bool):
+            value = 'true' if value else 'false'
+        elif value is None:
+            value = ''
+        lines.append(f'{key:<{width}}  {value}'.rstrip())
     lines.append('')
     lines.append('phase timeline:')
     for ev in events:
