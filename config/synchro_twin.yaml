@@ -10,10 +10,13 @@ synchro_twin:
     real_time_factor: 1.0         # 1 = wall clock, 0 = as fast as possible, else >= 0.01
     clock:
       publish: false              # true: publish /clock (the twin is the time source)
+    stamp:
+      origin: ros_time            # header stamps: ROS time at start + simulated time | zero
     command_timeout_s: 0.5        # a command older than this falls back to zero [s]
     command:
       max_knob_force_n: 1000.0    # larger |shift_force| is rejected [N]; at run time only lowered
       max_sleeve_velocity_m_s: 1.0  # larger |sleeve_velocity| is rejected [m/s]; ditto
+      position_gain_1_s: 40.0     # joint_commands position targets: velocity per metre of error
     actuation:
       mode: force                 # force | velocity
     mesh_angle_rad: .nan          # NaN = drawn from the seeded generator
@@ -25,6 +28,7 @@ synchro_twin:
       topics: [joint_states, phase, shift_report, shift_force, sleeve_velocity, /diagnostics]
       compression: zstd
       max_loss_s: 1.0             # a crash loses at most this much of the session [s]
+      bag_folder: false           # true: a rosbag2 bag folder (NAME/NAME_0.mcap, metadata.yaml)
     foxglove:
       enabled: false              # true: live view for Foxglove (needs foxglove-sdk)
       host: 127.0.0.1             # bind address; 0.0.0.0 serves other machines too
