@@ -121,3 +121,33 @@ def test_lifecycle_transitions_from_another_process() -> None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
         print(proc.stdout.read())
+
+
+def test_shutdown_while_active_finishes_the_recording(tmp_path) -> None:
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+    from synchro_ros.io import session_reader
+    from synchro_ros.ros.twin_lifecycle import LifecycleTwin
+    success = TransitionCallbackReturn.SUCCESS
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = LifecycleTwin(context=ctx, parameter_overrides=[
+            Parameter('real_time_factor', value=0.0),
+            Parameter('recording.enabled', value=True),
+            Parameter('recording.directory', value=str(tmp_path))])
+        assert node.trigger_configure() == success
+        assert not list(tmp_path.iterdir())           # nothing recorded before activation
+        assert node.trigger_activate() == success
+        deadline = time.monotonic() + 10.0
+        while node.state.sim_ns < 100_000_000 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert node.trigger_shutdown() == success and node.finalized
+        node.close()                                  # as synchro_twin's exit does: again
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    files = list(tmp_path.glob('*.mcap'))
+    assert len(files) == 1
+    summary = session_reader.read_summary(files[0])
+    assert summary.message_count > 10
