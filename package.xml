@@ -13,6 +13,10 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <!-- launch/synchro_twin.launch.py only (ros2 launch); not on PyPI, not needed otherwise. -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
@@ -27,8 +31,8 @@
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
-  <!-- benchmarks/ compare the model with scipy's solve_ivp. -->
-  <test_depend>python3-scipy</test_depend>
+  <!-- synchro_fit's least squares; benchmarks/ compare the model with scipy's solve_ivp. -->
+  <exec_depend>python3-scipy</exec_depend>
   <test_depend>python3-matplotlib</test_depend>
   <!-- The independent readers rosbags and mcap-ros2-support, and pytest-timeout, have no
        rosdep keys: pip install -r requirements-dev.txt. -->

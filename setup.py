@@ -47,13 +47,14 @@ def _read_version() -> str:
 
 
 def _data_files() -> list:
-    """Return the data_files list: ament index marker, package.xml, presets."""
+    """Return the data_files list: ament index marker, package.xml, presets, launch."""
     # Paths are relative to the source tree: pip and colcon run setup.py from there.
     files = [
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),
         ('share/' + PACKAGE_NAME + '/config', sorted(glob('config/*.yaml'))),
     ]
+    files.append(('share/' + PACKAGE_NAME + '/launch', sorted(glob('launch/*.launch.py'))))
     foxglove = sorted(glob('foxglove/*.json'))
     if foxglove:
         files.append(('share/' + PACKAGE_NAME + '/foxglove', foxglove))
@@ -66,10 +67,10 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=_data_files(),
     python_requires='>=3.10',
-    install_requires=['numpy', 'numba', 'scipy', 'mcap', 'pyyaml'],
+    install_requires=['numpy', 'numba', 'mcap', 'pyyaml'],
     # cluster: --dask for batches; live: the Foxglove live view of synchro_twin.
     extras_require={'plot': ['matplotlib'], 'cluster': ['dask', 'distributed'],
-                    'live': ['foxglove-sdk']},
+                    'live': ['foxglove-sdk'], 'fit': ['scipy']},
     zip_safe=True,
     maintainer='synchro_ros maintainers',
     maintainer_email='synchro_ros@example.com',

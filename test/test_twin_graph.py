@@ -181,6 +181,9 @@ def test_publish_rate_follows_publish_rate_hz(twin: Probe) -> None:
     assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 5
     stamps = [s for _, s, _ in window]
     assert all(b - a == pytest.approx(0.004, abs=1e-6) for a, b in zip(stamps, stamps[1:]))
+    # Stamps are ROS time (the wall clock here), not the simulated time from 0: what
+    # tf, message_filters and Foxglove compare with now().
+    assert abs(stamps[-1] - time.time()) < 2.0
 
 
 def test_default_shift_phases_and_report(twin: Probe) -> None:
@@ -201,6 +204,11 @@ def test_default_shift_phases_and_report(twin: Probe) -> None:
     assert 'phase_start_s.synchronization' in values
     assert values['completed'] == 'true' and values['clash'] == 'false'
     assert 0.0 < float(values['shift_time_s']) < 1.0
+    # Report times relative to the shift start; the start placed on the stamps' timeline
+    # (ROS time: seconds before the report arrived).
+    assert float(values['phase_start_s.first_free_fly']) == 0.0
+    assert float(values['shift_start_s']) > 0.0
+    assert 0 < time.time_ns() - int(values['shift_start_stamp_ns']) < 15 * 10 ** 9
     twin.push(0.0, 0.1)
 
 

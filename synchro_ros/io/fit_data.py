@@ -190,7 +190,7 @@ def _read_series(path: Path, summary, fit_map: FitMap) -> _Series:
                                '(applied_command); name force_topic or force_joint in a map '
                                'file')
     stamp = bool(own) or fit_map.time == 'stamp'
-    rows, forces, resets, sensors = [], [], [], []
+    rows, forces, resets, sensors, offsets_ns = [], [], [], [], []
     topics = [joint_topic] + own + configs + ([fit_map.force_topic] if fit_map.force_topic
                                               else [])
     for msg in session_reader.iter_messages(path, topics=topics):
@@ -204,11 +204,14 @@ def _read_series(path: Path, summary, fit_map: FitMap) -> _Series:
             cfg = twin_session.decode_config(msg.data)
             resets.append(cfg['time_offset_s'])
             sensors.append(cfg['sensor_params'])
+            offsets_ns.append(cfg['stamp_offset_ns'])
         else:
             with session_reader.damaged(path, f'{fit_map.force_topic} is not a Float64'):
                 forces.append((msg.log_time_ns * 1e-9, cdr.decode_float64(msg.data)))
     if not rows:
         raise SessionFileError(f'{path}: {joint_topic} has no messages')
+    if offsets_ns:   # a twin's stamps: the stamp of simulated time 0 + simulated time
+        rows = [(log_ns, (msg[0] - offsets_ns[0], *msg[1:])) for log_ns, msg in rows]
     t, signals = _signals(rows, fit_map, stamp, path)
     if fit_map.force_joint:
         forces = list(zip(t, signals.pop('force.effort')))

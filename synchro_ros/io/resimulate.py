@@ -13,7 +13,7 @@ import bisect
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
-from typing import Dict, Iterator, List, Optional, Set, Tuple
+from typing import Dict, Iterator, List, Optional, Sequence, Set, Tuple
 
 from synchro_ros.errors import SessionFileError
 from synchro_ros.io import cdr, session_reader, twin_session
@@ -90,7 +90,10 @@ def _collect(path: Path) -> Tuple[list, list, list, list]:
     # no re-simulated segment (the recording started after it).
     first_ns = min((c['log_time_ns'] for c in by_kind['config']), default=0)
     reports = [values for t_ns, values in by_kind['reports'] if t_ns >= first_ns]
-    return by_kind['config'], by_kind['command'], by_kind['joints'], reports
+    # Header stamps are the stamp offset + simulated time (integers: exact).
+    offset = by_kind['config'][0]['stamp_offset_ns'] if by_kind['config'] else 0
+    joints = [(stamp_ns - offset, *rest) for stamp_ns, *rest in by_kind['joints']]
+    return by_kind['config'], by_kind['command'], joints, reports
 
 
 def resimulate(path: Path, overrides: Optional[dict] = None,
@@ -111,13 +114,16 @@ def resimulate(path: Path, overrides: Optional[dict] = None,
     new_reports: List[Dict[str, object]] = []
     result = ResimulationResult({})
     data_end = max((j[0] for j in joints), default=0) * 1e-9
+    offset = configs[0]['stamp_offset_ns']
     for t_end_s, res in replay(configs, commands, overrides, data_end_s=data_end,
                                max_steps=max_steps):
         result.steps += 1
         key = _key(t_end_s)
         if key in wanted:
             states[key] = twin_session.joint_arrays(res.state, res.forces)
-        new_reports.extend(res.reports)   # every shift that ended in the step, in order
+        zero_ns = offset + round((t_end_s - res.time_s) * 1e9)   # stamp of the segment's 0
+        new_reports.extend(twin_session.with_start_stamp(r, zero_ns)   # every shift that
+                           for r in res.reports)                     # ended, in order
     result.segments = len(configs)
     _measure(configs, joints, states)
     _compare_joints(result, joints, states)
@@ -195,6 +201,11 @@ def session_states(path: Path, keys: Optional[Set[int]] = None,
     :raises SessionFileError: if the file cannot be re-simulated
     """
     configs, commands, joints, _ = _collect(Path(path))
+    return _states(configs, commands, joints, keys, max_steps)
+
+
+def _states(configs: list, commands: list, joints: list, keys: Optional[Set[int]],
+            max_steps: int) -> Dict[int, StepResult]:
     data_end = max((j[0] for j in joints), default=0) * 1e-9
     steps = replay(configs, commands, with_start=True, data_end_s=data_end,
                    max_steps=max_steps)
@@ -204,6 +215,22 @@ def session_states(path: Path, keys: Optional[Set[int]] = None,
         if keys is None or key in keys:
             out[key] = res
     return out
+
+
+def states_at_stamps(path: Path, stamps_ns: Sequence[int],
+                     max_steps: int = MAX_STEPS) -> List[Optional[StepResult]]:
+    """
+    Re-simulate a session; return the step result at each recorded header stamp.
+
+    :param stamps_ns: ``joint_states`` header stamps of the session [ns].
+    :return: one result per stamp, None where no re-simulated step ends there.
+    :raises SessionFileError: if the file cannot be re-simulated
+    """
+    configs, commands, joints, _ = _collect(Path(path))
+    offset = configs[0]['stamp_offset_ns']
+    keys = [_key((s - offset) * 1e-9) for s in stamps_ns]
+    states = _states(configs, commands, joints, set(keys), max_steps)
+    return [states.get(k) for k in keys]
 
 
 def stamp_key(t_s: float) -> int:
@@ -223,7 +250,8 @@ def _measure(configs: list, joints: list, states: dict) -> None:
     reset; the recorded samples are those samples, so feeding their re-simulated truth
     to the same sensors gives the recorded values (to rounding).
     """
-    configs = sorted(configs, key=lambda c: c['time_offset_s'])
+    stamp_offset_ns = configs[0]['stamp_offset_ns'] if configs else 0   # the sensors saw
+    configs = sorted(configs, key=lambda c: c['time_offset_s'])          # header stamps
     offsets = [c['time_offset_s'] for c in configs]
     segment, sensors = None, None
     for stamp_ns, *_ in sorted(joints, key=lambda j: j[0]):
@@ -235,7 +263,7 @@ def _measure(configs: list, joints: list, states: dict) -> None:
             sensors = JointSensors(params) if params is not None else None
         key = _key(stamp_ns * 1e-9)
         if sensors is not None and key in states:
-            states[key] = sensors.sense(stamp_ns, *states[key])
+            states[key] = sensors.sense(stamp_offset_ns + stamp_ns, *states[key])
 
 
 def _compare_joints(result: ResimulationResult, joints: list, states: dict) -> None:
@@ -260,7 +288,9 @@ def _compare_reports(result: ResimulationResult, recorded: list, simulated: list
         result.reports_compared += 1
         for key, text in rec.items():
             value = sim.get(key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
+            if isinstance(value, int) and not isinstance(value, bool):
+                same = text == str(value)     # integers (stamps) exactly
+            elif isinstance(value, bool) or not isinstance(value, (int, float)):
                 same = text == ('' if value is None else
                                 str(value).lower() if isinstance(value, bool) else str(value))
             else:

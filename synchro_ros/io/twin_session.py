@@ -7,7 +7,9 @@ not published on the graph):
 
 - ``<node>/model_config`` (std_msgs/msg/String, JSON) at the start and at every reset:
   model parameters, initial speeds, mesh angle, seed, actuation mode and the twin's
-  simulation time at that reset (``time_offset_s``);
+  simulation time at that reset (``time_offset_s``) and the stamp of simulated time 0
+  (``stamp_offset_ns``: header stamps are ``stamp_offset_ns`` + simulated time; 0 in
+  files without the key);
 - ``<node>/health`` (std_msgs/msg/String, JSON): the ring's health ledger
   (``io.health``) at the start of recording and after every shift;
 - ``<node>/applied_command`` (std_msgs/msg/Float64MultiArray)
@@ -102,7 +104,8 @@ def encode_joints(stamp_ns: int, state: Sequence[float], forces: Mapping[str, fl
 
 def encode_config(params: SynchroParams, initial: InitialState,
                   mesh_angle_rad: Optional[float], seed: int, actuation_mode: str,
-                  time_offset_s: float, sensors: Optional[SensorParams] = None) -> bytes:
+                  time_offset_s: float, stamp_offset_ns: int = 0,
+                  sensors: Optional[SensorParams] = None) -> bytes:
     """
     Return the ``model_config`` message (JSON in a String).
 
@@ -114,12 +117,13 @@ def encode_config(params: SynchroParams, initial: InitialState,
            'initial': {'input_speed_rad_s': initial.input_speed_rad_s,
                        'output_speed_rad_s': initial.output_speed_rad_s},
            'mesh_angle_rad': mesh, 'seed': int(seed), 'actuation_mode': actuation_mode,
-           'time_offset_s': time_offset_s}
+           'time_offset_s': time_offset_s, 'stamp_offset_ns': int(stamp_offset_ns)}
     if sensors is not None and sensors.enabled:
         doc['sensors'] = sensors.to_mapping()
     return cdr.encode_string(json.dumps(doc, sort_keys=True))
 
 
+MAX_STAMP_NS = 2 ** 31 * 10 ** 9   # a header stamp holds int32 seconds
 MIN_STEP_S = 1e-7        # the shortest step a command record may ask for
 MAX_STEP_S = 1.0
 ACTUATION_MODES = ('force', 'velocity')
@@ -170,6 +174,12 @@ def decode_config(data: bytes) -> Dict[str, Any]:
                                f'{", ".join(ACTUATION_MODES)}')
     doc['time_offset_s'] = _number(doc.get('time_offset_s'), 'time_offset_s', 0.0)
     doc['sensor_params'] = _sensors(doc.get('sensors'))
+    offset = doc.get('stamp_offset_ns', 0)
+    if isinstance(offset, bool) or not isinstance(offset, int) or \
+            not 0 <= offset < MAX_STAMP_NS:
+        raise SessionFileError(f'model_config: stamp_offset_ns = {short_repr(offset)} is not '
+                               'an integer in [0, 2**31 s)')
+    doc['stamp_offset_ns'] = offset
     return doc
 
 
@@ -243,6 +253,21 @@ def parse_value(text: str) -> Any:
         except ValueError:
             pass
     return text
+
+
+def with_start_stamp(report: Mapping[str, Any], zero_stamp_ns: int) -> Dict[str, Any]:
+    """
+    Return the report with ``shift_start_stamp_ns``: the header stamp of its start.
+
+    Report times are relative to the shift start (``phase_start_s.*``) or to the model's
+    reset (``shift_start_s``); this key places the shift on the stamps' timeline.
+
+    :param report: a shift report of the model.
+    :param zero_stamp_ns: the header stamp of the model's time 0 (its last reset) [ns].
+    """
+    out = dict(report)
+    out['shift_start_stamp_ns'] = zero_stamp_ns + round(report['shift_start_s'] * 1e9)
+    return out
 
 
 def report_items(report: Mapping[str, Any]) -> List[Tuple[str, str]]:

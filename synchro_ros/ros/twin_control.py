@@ -23,6 +23,7 @@ from synchro_ros.ros.twin_state import new_model, TwinState
 
 RATE_PARAMS = frozenset({'publish_rate_hz', 'physics.max_step_s', 'real_time_factor'})
 COMMAND_PARAMS = frozenset({'command_timeout_s', 'command.max_knob_force_n',
+                            'command.position_gain_1_s', 'model.sleeve.travel_m',
                             'command.max_sleeve_velocity_m_s'})
 
 
@@ -201,5 +202,5 @@ class TwinControl:
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
         recording = self._recording.diagnostic_status(twin.status_name('recording'))
         array = DiagnosticArray(status=[status, recording])
-        array.header.stamp = stamp(twin.sim_ns)
+        array.header.stamp = stamp(twin.stamp_ns)
         return array

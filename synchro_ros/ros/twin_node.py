@@ -25,13 +25,16 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
+from synchro_ros.io import twin_session
 from synchro_ros.io.twin_session import encode_joints, report_items, report_summary
 from synchro_ros.model import Command, Phase, Synchronizer
 from synchro_ros.model.simulate import warm_up
+from synchro_ros.model.state import X_SL
 from synchro_ros.ros import qos
 from synchro_ros.ros import twin_core as core
 from synchro_ros.ros import twin_guard
 from synchro_ros.ros import twin_params as tp
+from synchro_ros.ros.joint_commands import JointCommands
 from synchro_ros.ros.live_view import LiveView
 from synchro_ros.ros.twin_control import stamp, TwinControl
 from synchro_ros.ros.twin_health import TwinHealth
@@ -102,6 +105,7 @@ class TwinNode(Node):
             return
         self._started = True
         values = self.state.values
+        self.state.stamp_offset_ns = self._stamp_origin_ns()
         self._publish_phase(self.state.sync.phase)
         self.get_logger().info(
             f'{self.preset.name} twin at {values["publish_rate_hz"]:g} Hz, real-time factor '
@@ -113,6 +117,14 @@ class TwinNode(Node):
         warm_up()
         self.live.start()
         self._loop.start()
+
+    def _stamp_origin_ns(self) -> int:
+        # Header stamps = this + simulated time: the node's ROS time now (wall clock, or
+        # /clock with use_sim_time), so peers comparing stamps with now() see current
+        # ones; integers, so re-simulation stays exact. The twin as the clock: 0.
+        if self.state.values['clock.publish'] or self.state.values['stamp.origin'] == 'zero':
+            return 0
+        return max(0, self.get_clock().now().nanoseconds - self.state.sim_ns)
 
     @property
     def failure(self) -> Optional[BaseException]:
@@ -168,6 +180,14 @@ class TwinNode(Node):
                 (kind, _rclpy.Subscription(self.handle, Float64, topic,
                                            qos.COMMAND.get_c_qos_profile()))
                 for kind, topic in (('force', 'shift_force'), ('velocity', 'sleeve_velocity'))]
+        self.joint_commands = JointCommands(self, self._raw_subscription)
+
+    def _raw_subscription(self, msg_type: Any, topic: str) -> Any:
+        # A subscription outside the executor, taken by the stepping thread.
+        check_is_valid_msg_type(msg_type)
+        with self.handle:
+            return _rclpy.Subscription(self.handle, msg_type, topic,
+                                       qos.COMMAND.get_c_qos_profile())
 
     def _make_callbacks(self) -> None:
         control, recording = self.control, self.recording
@@ -236,10 +256,12 @@ class TwinNode(Node):
             return
         core.take_queued(self._command_subs, Float64, self._offer, qos.COMMAND.depth)
         now = self._now_s()
-        if twin.paused or twin.sync.status != 'running':
+        self.joint_commands.take(twin.commands, twin.values['actuation.mode'], now,
+                                 qos.COMMAND.depth)
+        if twin.paused or twin.inactive or twin.sync.status != 'running':
             self._publish_clock()
             return
-        force, velocity = twin.commands.current(now)
+        force, velocity = twin.commands.current(now, float(twin.sync.y[X_SL]))
         command = self._command
         if (force, velocity) != (command.knob_force_n, command.sleeve_velocity_m_s):
             command = self._command = Command(knob_force_n=force, sleeve_velocity_m_s=velocity)
@@ -272,6 +294,7 @@ class TwinNode(Node):
         # lock off: the tick's command and schedule still hold.
         twin = self.state
         return (sync is twin.sync and sync.status == 'running' and not twin.paused
+                and not twin.inactive
                 and sched is twin.scheduler and not self._loop.stopping)
 
     def _advance(self, command: Command) -> bool:
@@ -306,7 +329,7 @@ class TwinNode(Node):
         twin.sim_ns += period_ns
         # Published as exact CDR bytes (io.cdr): 2-3 us to encode, against some 50 us for
         # rclpy's conversion of a JointState; the session records the same bytes.
-        data = encode_joints(twin.sim_ns, result.state, result.forces, twin.sensors)
+        data = encode_joints(twin.stamp_ns, result.state, result.forces, twin.sensors)
         self.pub_joints.publish(data)
         if active:
             recording.note_joints(data)
@@ -324,6 +347,7 @@ class TwinNode(Node):
         twin = self.state
         self.health.note(report, peak_temperature_k)
         twin.shifts += 1
+        report = twin_session.with_start_stamp(report, twin.stamp_offset_ns + twin.model_epoch_ns)
         summary = report_summary(report)
         twin.last_report_summary = summary
         level = qos.outcome_level(report.get('outcome', ''))
@@ -355,6 +379,7 @@ class TwinNode(Node):
         self._loop.stop()
         for _, sub in self._command_subs:
             sub.destroy_when_not_in_use()
+        self.joint_commands.destroy()
         if self.shadow is not None:
             self.shadow.destroy()
         super().destroy_node()

@@ -74,6 +74,10 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               'possible'),
     NodeParam('clock.publish', False, '-', None, None,
               'publish /clock (the twin becomes the time source)', applies=START),
+    NodeParam('stamp.origin', 'ros_time', '-', None, None,
+              'header stamps: ros_time = the node clock at start + simulated time; zero = '
+              'simulated time alone (with clock.publish: always simulated time)',
+              ('ros_time', 'zero'), START),
     NodeParam('clock.max_jump_s', 10.0, 's', 1e-3, 1e6,
               'session log times ignore a clock step backwards or forward by more than '
               'this', applies=START),
@@ -84,6 +88,9 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
     NodeParam('command.max_sleeve_velocity_m_s', 1.0, 'm/s', 1e-3, 100.0,
               'sleeve_velocity commands beyond +-this are rejected; at run time only '
               'lowered'),
+    NodeParam('command.position_gain_1_s', 40.0, '1/s', 0.1, 1e4,
+              'joint_commands position targets: sleeve velocity commanded per metre of '
+              'position error (velocity actuation)'),
     NodeParam('actuation.mode', 'force', '-', None, None,
               'force: knob force through the linkage; velocity: sleeve velocity servo',
               ('force', 'velocity'), RESET),
@@ -105,6 +112,9 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               "the twin's own, /diagnostics and those given at start"),
     NodeParam('recording.compression', 'zstd', '-', None, None,
               'chunk compression of session files', ('zstd', 'lz4', 'none')),
+    NodeParam('recording.bag_folder', False, '-', None, None,
+              'write each session as a rosbag2 bag folder (NAME/NAME_0.mcap and '
+              'metadata.yaml), from the next start of recording'),
     NodeParam('recording.max_loss_s', 1.0, 's', 0.01, 3600.0,
               'most recorded data a crash may lose (chunks are flushed at half of it)'),
     NodeParam('foxglove.enabled', False, '-', None, None,

@@ -96,7 +96,8 @@ class TwinRecording:
                 raise ConfigError(reason)
             config = WriterConfig(directory=values['recording.directory'],
                                   compression=values['recording.compression'],
-                                  max_loss_s=values['recording.max_loss_s'])
+                                  max_loss_s=values['recording.max_loss_s'],
+                                  bag_folder=values['recording.bag_folder'])
             wanted = {self._node.resolve_topic_name(t) for t in values['recording.topics']}
             # The twin's own publications go into the file straight from the tick, as the
             # exact CDR a subscriber receives (io.cdr); the rest comes through raw
@@ -140,7 +141,8 @@ class TwinRecording:
         self._write(self._config_topic, twin_session.encode_config(
             twin.model_params, twin.initial,
             scenario(twin.values, twin.initial).mesh_angle_rad, twin.values['seed'],
-            twin.values['actuation.mode'], twin.model_epoch_ns * 1e-9, twin.sensor_params))
+            twin.values['actuation.mode'], twin.model_epoch_ns * 1e-9, twin.stamp_offset_ns,
+            sensors=twin.sensor_params))
 
     @_guarded
     def note_step(self, t_start_s: float, dt_s: float, knob_force_n: float,

@@ -72,10 +72,13 @@ class TwinState:
     substeps: int = 1                 # model steps per publish period
     period_ns: int = 0                # simulated time per publish period [ns]
     # Simulated time is its own timeline from 0 (as in other simulators): exact to the
-    # nanosecond in stamps and re-simulation keys; /clock carries it.
+    # nanosecond in re-simulation keys; /clock carries it. Header stamps are
+    # stamp_offset_ns + sim_ns (the node's ROS time at start, see stamp.origin).
     sim_ns: int = 0
+    stamp_offset_ns: int = 0
     model_epoch_ns: int = 0           # simulated time of the last reset [ns]
     paused: bool = False
+    inactive: bool = False            # a lifecycle twin outside its active state: holds
     pending_reset: bool = False
     shifts: int = 0
     last_report_summary: str = ''
@@ -119,6 +122,11 @@ class TwinState:
         self.sensor_params = params or SensorParams.from_mapping(self.values)
         self.sensors = JointSensors(self.sensor_params) if self.sensor_params.enabled else None
 
+    @property
+    def stamp_ns(self) -> int:
+        """Return the header stamp of the simulated time now [ns]."""
+        return self.stamp_offset_ns + self.sim_ns
+
     def status_name(self, component: str) -> str:
         """Return a ``/diagnostics`` status name, ``<node name>: <component>`` (ROS usage)."""
         return f'{self.fqn.rsplit("/", 1)[-1]}: {component}'
@@ -133,3 +141,5 @@ class TwinState:
         self.commands.max_knob_force_n = self.values['command.max_knob_force_n']
         self.commands.max_sleeve_velocity_m_s = self.values['command.max_sleeve_velocity_m_s']
         self.commands.timeout_s = self.values['command_timeout_s']
+        self.commands.position_gain_1_s = self.values['command.position_gain_1_s']
+        self.commands.max_sleeve_position_m = self.values['model.sleeve.travel_m']

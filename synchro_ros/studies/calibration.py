@@ -25,7 +25,6 @@ import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy.optimize import least_squares
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.fit_data import MeasuredShift
 from synchro_ros.model import InitialState, param_specs, Scenario, SynchroParams
@@ -286,6 +285,11 @@ def fit(shifts: Sequence[MeasuredShift], base: SynchroParams, keys: Sequence[str
     check_keys(keys)
     if not shifts:
         raise ConfigError('no shifts to fit')
+    try:
+        from scipy.optimize import least_squares
+    except ImportError:
+        raise ConfigError("fitting needs scipy: pip install 'synchro_ros[fit]' "
+                          '(or pip install scipy)') from None
     problem = _Problem(shifts, base, keys)
     x0 = problem.x0()
     rms_before = problem.rms(x0)
