@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from synchro_ros.errors import ConfigError
 from synchro_ros.io import cdr, session_reader
-from synchro_ros.io.resimulate import resimulate, session_states, stamp_key
+from synchro_ros.io.resimulate import resimulate, states_at_stamps
 from synchro_ros.io.sensors import gaussian, JointSensors, SensorParams
 from synchro_ros.io.twin_session import decode_config, encode_config
 from synchro_ros.model import InitialState, SynchroParams
@@ -76,7 +76,8 @@ def test_invalid_sensor_values_are_refused_with_the_name(name: str, value) -> No
 
 def test_model_config_carries_the_sensors() -> None:
     p = SensorParams(True, speed_noise_rad_s=0.2, seed=4)
-    doc = decode_config(encode_config(SynchroParams(), InitialState(), None, 0, 'force', 0.0, p))
+    doc = decode_config(encode_config(SynchroParams(), InitialState(), None, 0, 'force', 0.0,
+                                      sensors=p))
     assert doc['sensor_params'] == p
     off = decode_config(encode_config(SynchroParams(), InitialState(), None, 0, 'force', 0.0))
     assert off['sensor_params'] is None
@@ -91,13 +92,12 @@ def test_plant_twin_publishes_sensed_values_and_re_simulates(tmp_path: pathlib.P
     # What was published is not the truth: noise of the configured spread.
     joints = [cdr.decode_joint_state(m.data) for m in session_reader.iter_messages(path)
               if m.topic == '/sens1/joint_states']
-    states = session_states(path)
     meta = session_reader.read_summary(path).metadata['synchro_ros']
     assert '"sensors.enabled": true' in meta['sensors']
     # Measured 4 ms (the latency) before it was published.
-    measured = [(j, stamp_key((j[0] - 4_000_000) * 1e-9)) for j in joints[10:]]
-    diffs = [j[4][2] - states[key].forces['sleeve_force_n'] for j, key in measured
-             if key in states]
+    truths = states_at_stamps(path, [j[0] - 4_000_000 for j in joints[10:]])
+    diffs = [j[4][2] - truth.forces['sleeve_force_n'] for j, truth in zip(joints[10:], truths)
+             if truth is not None]
     assert len(diffs) > 100 and 2.0 < np.std(diffs) < 8.0
 
 
