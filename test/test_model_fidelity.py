@@ -15,7 +15,7 @@ from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset
 from synchro_ros.model import InitialState, Phase, simulate, StepProfile, Synchronizer
 from synchro_ros.model.invariants import Checker, InvariantError, phase_step_allowed
-from synchro_ros.model.state import Command, E_FRIC, X_SL
+from synchro_ros.model.state import Command, E_FRIC, V_SL, X_SL
 
 HARD = {'exception', 'not_ended', 'sleeve_travel', 'ledger', 'phase_order',
         'sync_time_missing'}
@@ -204,20 +204,21 @@ def test_blocking_figures_agree_with_the_models_decision(angle, boost):
 
 # ------------------------------------------- two shifts ending within one step (item 10)
 def _pulled_back_model() -> Synchronizer:
-    """Return a model 4 ms into a 70 N shift on the elastic linkage of the defaults."""
+    """Return a model 6 ms into a 70 N shift on the elastic linkage of the defaults."""
     sync = Synchronizer()
-    sync.step(0.004, Command(knob_force_n=70.0))
+    sync.step(0.006, Command(knob_force_n=70.0))
     return sync
 
 
 def test_two_shifts_ending_in_one_step_keep_both_reports() -> None:
-    # Pulled back at -10 N: the sleeve returns to neutral (aborted at 0.061 s), the
-    # linkage's rebound starts a second shift (0.082 s), which also ends in neutral
-    # (0.097 s), all inside one 0.1 s step.
+    # Pulled back at -10 N: the linkage still drives the sleeve onto the ring chamfers,
+    # then its rebound pulls it back to neutral (aborted at 0.036 s), the next rebound
+    # starts a second shift (0.057 s), which also ends in neutral (0.071 s), all inside
+    # one 0.1 s step.
     result = _pulled_back_model().step(0.1, Command(knob_force_n=-10.0))
     assert [r['outcome'] for r in result.reports] == ['aborted', 'aborted']
     first, second = (r['phase_start_s.first_free_fly'] for r in result.reports)
-    assert first < 0.01 < 0.07 < second < 0.104
+    assert first < 0.01 < 0.05 < second < 0.106
     assert result.report is result.reports[-1]
 
 
@@ -227,3 +228,40 @@ def test_simulate_keeps_the_first_of_two_reports_in_one_sample(series: bool) -> 
     res = simulate(model=_pulled_back_model(), profile=profile, sample_s=0.1)
     assert res.report['outcome'] == 'aborted'
     assert res.report['phase_start_s.first_free_fly'] < 0.01     # the first shift's
+
+
+# ------------------------------------------- pull-back with an elastic linkage (item 2)
+def test_pull_back_waits_for_the_linkage_and_returns_to_neutral() -> None:
+    # 70 N for 8 ms, then -10 N: the knob pulls while the linkage's 6 kg still drive
+    # the sleeve forward.  It used to count as a pull-back at once; the sleeve then
+    # flew on through the synchronizer to the end stop at 88 rad/s of slip (a clash
+    # at full travel), and clash and return fired each other until the cascade failed.
+    sync = Synchronizer(load_preset('passenger_car').params, mesh_angle_rad=0.01)
+    events, reports = [], []
+    for k in range(300):
+        result = sync.step(1e-3, Command(knob_force_n=70.0 if k < 8 else -10.0))
+        events += result.events
+        reports += result.reports
+        assert 0.0 <= sync.y[X_SL] <= sync.p.sleeve.ring_chamfer_position_m + 1e-9
+    assert sync.status == 'running', sync.message
+    assert sync.phase == Phase.NEUTRAL
+    assert reports and {r['outcome'] for r in reports} == {'aborted'}
+    pulls = [e for e in events if e.reason == 'pulled back towards neutral']
+    assert pulls and all(e.time_s > 0.008 for e in pulls)
+    assert not any(e.to_phase == Phase.CLASH for e in events)
+
+
+def test_clash_at_the_return_stop_lets_the_sleeve_go_back() -> None:
+    # A returning sleeve driven forward to its end stop at a slip above the threshold
+    # clashes there; pulled back, it returns (it stayed past the stop and re-clashed).
+    p = load_preset('passenger_car', {'model.linkage.stiffness_n_per_m': 0.0}).params
+    sync = Synchronizer(p, InitialState(300.0, 210.0), 0.01)
+    sync.phase, sync.returning = Phase.FIRST_FREE_FLY, True
+    sync.start_shift()
+    sync.y[X_SL], sync.y[V_SL] = p.sleeve.travel_m - 1e-4, 0.3
+    sync.step(2e-3, Command(knob_force_n=0.0))
+    assert sync.phase == Phase.CLASH and sync.y[X_SL] == p.sleeve.travel_m
+    for _ in range(100):
+        sync.step(1e-3, Command(knob_force_n=-40.0))
+    assert sync.status == 'running', sync.message
+    assert sync.phase == Phase.NEUTRAL

@@ -27,6 +27,19 @@ GUARD_NAMES = ('shift_start', 'pull_back', 'ring_contact', 'neutral_reached',
 
 
 @kernel(inline=True)
+def _pulled(P, A):
+    """
+    Return how far the driver pulls the sleeve back beyond the holding force [N].
+
+    The driver pulls and the linkage passes it on: knob and sleeve force both below
+    -holding force.  A linkage rebound alone does not pull back, and neither does a
+    knob pulling while the elastic linkage still pushes the sleeve forward (its mass
+    carries on).
+    """
+    return min(-A[Aux.DRIVE], -A[Aux.FS]) - P[Par.HOLD]
+
+
+@kernel(inline=True)
 def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
     """Return the value of guard ``gid`` at ``y`` (fires when positive)."""
     returning = M[Mode.RETURNING] != 0.0
@@ -36,7 +49,7 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
     if gid == SHIFT_START:
         return A[Aux.FS] - P[Par.HOLD]
     if gid == PULL_BACK:
-        return INACTIVE if returning else -A[Aux.DRIVE] - P[Par.HOLD]
+        return INACTIVE if returning else _pulled(P, A)
     if gid == RING_CONTACT:
         return INACTIVE if returning else y[X_SL] - P[Par.GAP]
     if gid == NEUTRAL_REACHED:
@@ -80,8 +93,7 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
     if gid == RING_REBLOCK:
         return M[Mode.INDEX_SIGN] * y[PHI_SR] - P[Par.INDEX_PLAY]
     if gid == DISENGAGE:
-        # The driver pulls and the linkage passes it on (a linkage rebound alone does not).
-        return min(-A[Aux.DRIVE], -A[Aux.FS]) - P[Par.HOLD]
+        return _pulled(P, A)
     if gid == RETURN_STOP:
         return y[X_SL] - P[Par.TRAVEL] if returning else INACTIVE
     return y[X_SL] - P[Par.TRAVEL]   # END_STOP

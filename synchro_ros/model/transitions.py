@@ -247,6 +247,7 @@ class Transitions:
         """Stop a returning sleeve pushed forward again at its end stop."""
         h = self.host
         h.returning = False
+        h.y[X_SL] = self.p.sleeve.travel_m   # held at the stop, not past it
         slip = h.y[W_G] - h.y[W_O]
         if abs(slip) > self.p.gear.clash_speed_threshold_rad_s:
             self._clash(f'end stop reached at slip {slip:.3g} rad/s')
