@@ -4,6 +4,7 @@ import math
 
 from model_helpers import closed_form_sync_time, ideal_params, run, run_until, \
     sync_constants
+import numpy as np
 import pytest
 from synchro_ros.model import closed_forms, Command, InitialState, Phase, Synchronizer
 from synchro_ros.model.derived import Derived
@@ -119,7 +120,29 @@ def test_blocking_holds_whatever_the_force(force):
     assert rep['sync_time_s'] == pytest.approx(t_ref, rel=0.01)
     unblock = next(e for e in res.events if e.to_phase == Phase.RING_UNBLOCKING)
     assert unblock.reason == 'speeds equal and the cone holds'
-    assert res.report['completed'] and not res.report['clash']
+
+
+# Slip the unblocking leaves in the gear (ring aligned) on the ideal car, by force.
+UNBLOCKING_SLIP = {200.0: -4.36, 400.0: -6.24, 3000.0: -17.3, 20000.0: -44.7}
+
+
+@pytest.mark.parametrize('force', sorted(UNBLOCKING_SLIP))
+def test_gear_meets_the_dogs_slipping_and_the_chamfers_catch_it(force):
+    # After unblocking the cone, pressed by the strut residual alone, cannot stop the
+    # gear: it keeps the slip the chamfers gave it (no instant merge) and the outcome
+    # is the dog contact's.  At these sleeve speeds the dogs catch it (no ratchet).
+    res = run(ideal_params(), force, sample_s=2e-4)
+
+    def slip_at(phase):
+        t = next(e.time_s for e in res.events if e.to_phase == phase)
+        k = int(np.searchsorted(res.time_s, t))
+        return res.states['clutch_gear_speed_rad_s'][k] - res.states['output_speed_rad_s'][k]
+    aligned, dogs = slip_at(Phase.SECOND_FREE_FLY), slip_at(Phase.SECOND_BUMP_START)
+    assert aligned == pytest.approx(UNBLOCKING_SLIP[force], rel=0.02)
+    assert dogs == pytest.approx(aligned, abs=0.2)
+    assert Phase.GEAR_TURNING in [e.to_phase for e in res.events]
+    rep = res.report
+    assert rep['completed'] and not rep['clash'] and rep['final_delta_omega_rad_s'] == 0.0
 
 
 def test_violated_blocking_condition_is_a_clash():

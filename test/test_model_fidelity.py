@@ -8,6 +8,7 @@ parameter ranges, and each reproducer of the issue as a regression test.
 import math
 
 from fuzz_cases import full_range_case, judge, run_case, typical_case
+from model_helpers import run_until
 import numpy as np
 import pytest
 from synchro_ros.cli import sim
@@ -15,7 +16,8 @@ from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset
 from synchro_ros.model import InitialState, Phase, simulate, StepProfile, Synchronizer
 from synchro_ros.model.invariants import Checker, InvariantError, phase_step_allowed
-from synchro_ros.model.state import Command, E_FRIC, V_SL, X_SL
+from synchro_ros.model.derived import Derived
+from synchro_ros.model.state import Command, E_FRIC, V_SL, W_G, W_O, X_SL
 
 HARD = {'exception', 'not_ended', 'sleeve_travel', 'ledger', 'phase_order',
         'sync_time_missing'}
@@ -265,3 +267,28 @@ def test_clash_at_the_return_stop_lets_the_sleeve_go_back() -> None:
         sync.step(1e-3, Command(knob_force_n=-40.0))
     assert sync.status == 'running', sync.message
     assert sync.phase == Phase.NEUTRAL
+
+
+# ------------------------------------------- a slipping gear at the dogs (item 8)
+@pytest.mark.parametrize('fraction,outcome', [(0.8, 'engaged'), (1.2, 'clash')])
+def test_dog_chamfers_catch_a_slipping_gear_or_ratchet(fraction, outcome):
+    # The sleeve crosses the dog chamfers (dog_pass_m) at v; the gear turns
+    # |slip| * R_d * dog_pass_m / v of arc meanwhile: below one pitch the chamfer
+    # catches it, above it the next dog arrives first and the teeth ratchet.
+    pr = load_preset('passenger_car')
+    p, d = pr.params, Derived(pr.params)
+    v = 0.5
+    critical = v * 2.0 * d.half_pitch_arc_m / (p.chamfer.gear_radius_m * d.dog_pass_m)
+    sync = Synchronizer(p, pr.initial, 0.05)
+    run_until(sync, Phase.SECOND_FREE_FLY, pr.knob_force_n)
+    sync.y[X_SL] = p.sleeve.gear_chamfer_position_m - 1e-6
+    sync.y[V_SL], sync.y[W_G] = v, sync.y[W_O] - fraction * critical
+    events = []
+    while sync.report is None and sync.t < 1.0:
+        events += sync.step(1e-3, Command(knob_force_n=pr.knob_force_n)).events
+    assert sync.report['outcome'] == outcome
+    if outcome == 'clash':
+        assert events[-1].reason.startswith('dog chamfers ratchet at slip')
+    else:
+        assert Phase.GEAR_TURNING in [e.to_phase for e in events]
+        assert sync.report['final_delta_omega_rad_s'] == 0.0

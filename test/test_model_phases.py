@@ -4,6 +4,7 @@ import itertools
 import math
 
 from model_helpers import ideal_params
+import numpy as np
 import pytest
 from synchro_ros.errors import ConfigError, ModelFault
 from synchro_ros.io.config import load_preset
@@ -64,7 +65,16 @@ def test_each_mesh_situation_is_reached_and_engages(situation):
     phases = _visited(res)
     assert _in_order(phases)
     if situation == 'straight':
-        assert rep['second_bump_peak_n'] < 0.2 * rep['sync_force_n']
+        # The gear meets the dogs slipping (after unblocking the cone, pressed by the
+        # strut residual alone, cannot hold it): the sleeve tooth enters its gap and
+        # touches a chamfer only once the slip has turned the gap by the backlash.
+        t_dogs = next(e.time_s for e in res.events if e.to_phase == Phase.SECOND_BUMP_START)
+        t_touch = next(e.time_s for e in res.events if e.to_phase == Phase.GEAR_TURNING)
+        k = int(np.searchsorted(res.time_s, t_dogs))
+        slip = res.states['clutch_gear_speed_rad_s'][k] - res.states['output_speed_rad_s'][k]
+        d = Derived(pr.params)
+        drift = abs(slip) * pr.params.chamfer.gear_radius_m * (t_touch - t_dogs)
+        assert drift > 0.99 * d.backlash_arc_m
     else:
         assert Phase.GEAR_TURNING in phases
         assert rep['second_bump_peak_n'] > 0.2 * rep['sync_force_n']

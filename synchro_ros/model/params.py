@@ -140,8 +140,9 @@ class GearParams(_Group):
                                           'sleeve-gear tooth contact stiffness')
     contact_damping_ns_per_m: float = _p(400.0, 'N*s/m', 0.0, 1e6,
                                          'sleeve-gear tooth contact damping')
-    clash_speed_threshold_rad_s: float = _p(10.0, 'rad/s', 0.01, 1e3,
-                                            'dog contact above this slip is a clash')
+    clash_speed_threshold_rad_s: float = _p(
+        10.0, 'rad/s', 0.01, 1e3,
+        'blocking lost, or a returning sleeve at the end stop, above this slip is a clash')
 
 
 @dataclass(frozen=True)

@@ -223,14 +223,15 @@ class Transitions:
 
     def _h_ring_aligned(self) -> None:
         h = self.host
-        # The aligned ring is held by the sleeve teeth and still stuck on the cone: it
-        # stops the gear's turning relative to the hub (plastic), then the cone unloads
-        # and only drag can re-open a slip (Karnopp test against the residual force).
+        # The sleeve teeth hold the aligned ring on the hub (plastic lug impact).  The
+        # gear keeps its speed: the cone, now pressed by the strut residual alone, has
+        # no impulse to stop it.  It sticks only at zero slip if its static capacity
+        # holds (Karnopp); else the gear slips on and meets the dogs slipping.
         self._ring_to_hub(0.0)
-        self._merge_gear_hub()
-        h.cone_stuck = True
         self._release_ring_deflection()
         h.enter(Phase.SECOND_FREE_FLY, 'sleeve past the ring teeth')
+        if h.y[W_G] == h.y[W_O]:
+            self._h_slip_zero()
 
     def _h_chamfer_open(self) -> None:
         """Go on freely: the ring turned off the sleeve chamfers by itself."""
@@ -258,11 +259,26 @@ class Transitions:
         h = self.host
         y = h.y
         slip = y[W_G] - y[W_O]
-        if abs(slip) > self.p.gear.clash_speed_threshold_rad_s:
-            self._clash(f'dog teeth met at slip {slip:.3g} rad/s')
+        if self._dogs_ratchet(slip, y[V_SL]):
+            self._clash(f'dog chamfers ratchet at slip {slip:.3g} rad/s')
             return
         h.set_mesh_angle()
         h.enter(Phase.SECOND_BUMP_START, f'dog chamfers reached ({h.mesh_situation})')
+
+    def _dogs_ratchet(self, slip: float, v_m_s: float) -> bool:
+        """
+        Return True if a slipping gear's dogs pass under the sleeve teeth (a clash).
+
+        The sleeve needs ``dog_pass_m / v`` to cross the dog chamfers; in that time the
+        gear turns ``|slip| * R_d * dog_pass_m / v`` of arc relative to the hub.  Less
+        than one dog pitch: the chamfer the sleeve tooth meets catches the gear and its
+        contact turns it into the gap (indexing, simulated by the tooth contact with
+        the relative rotation); one pitch or more: the next dog arrives first and the
+        teeth ratchet over each other.
+        """
+        d = self.d
+        arc = abs(slip) * self.p.chamfer.gear_radius_m * d.dog_pass_m
+        return arc > max(v_m_s, 0.0) * 2.0 * d.half_pitch_arc_m
 
     def _h_contact(self) -> None:
         h = self.host
