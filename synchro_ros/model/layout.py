@@ -169,6 +169,9 @@ class Peak(Slots):
     SLEEVE_N = auto()     # peak sleeve force in synchronization [N]
     KNOB_N = auto()       # peak knob force in synchronization [N]
     BUMP_N = auto()       # peak dog tooth axial force (second bump) [N]
+    BUMP_LAST_N = auto()  # that force at the end of the last two contact substeps [N]
+    BUMP_PREV_N = auto()
+    BUMP_LAST_H = auto()  # and the length of the last of them [s]
     POWER_W = auto()      # peak cone friction power [W]
     TEMP_MAX_K = auto()   # highest ring temperature [K]
 

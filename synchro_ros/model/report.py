@@ -37,7 +37,8 @@ class ShiftTracker:
         self.energy0 = sync.energy_j()
         self.phase_start: Dict[str, float] = {Phase.FIRST_FREE_FLY.public_name: sync.t}
         # The stepper updates the peaks after every substep while tracking.
-        sync.PK[[Peak.SLEEVE_N, Peak.KNOB_N, Peak.BUMP_N, Peak.POWER_W]] = 0.0
+        sync.PK[[Peak.SLEEVE_N, Peak.KNOB_N, Peak.BUMP_N, Peak.BUMP_LAST_N, Peak.BUMP_PREV_N,
+                 Peak.POWER_W]] = 0.0
         sync.PK[Peak.TEMP_MAX_K] = sync.y[T_RING]
         sync.PK[Peak.TRACKING] = 1.0
         self.sync_marks = None    # (cone work, sleeve impulse) at the start of synchronization

@@ -24,8 +24,8 @@ from synchro_ros.model.state import E_IN, Force, N_STATE, T_RING, W_G, W_SR, X_F
 
 REACHED, INSTANT, CROSSED, NONFINITE, BAD_COMMAND = 0, 1, 2, 3, 4   # why a kernel stopped
 # Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
-_K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1 = range(12)
-N_SCRATCH = 12
+_K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1, _YS1 = range(13)
+N_SCRATCH = 13
 
 
 @kernel
@@ -120,7 +120,68 @@ def _first_crossing(y0, h, guards, P, MU, M, C, F, A, S):
 
 
 @kernel
-def _after_substep(y, P, M, F, A, PK):
+def _bump_in(y0, h, P, MU, M, C, F, A, S):
+    """
+    Return the largest dog tooth axial force inside the substep of length ``h`` from ``y0``.
+
+    Golden-section search on the substep length: the force peaks either smoothly or at
+    a corner of the tooth (the contact passing from chamfer to flank drops it), where
+    the search closes on the value just before the corner.
+    """
+    k1, y_t = S[_YMID], S[_YHI]
+    rhs(y0, k1, P, MU, M, C, F, A)
+    lo, hi = 0.0, h
+    r = 0.5 * (math.sqrt(5.0) - 1.0)
+    best = 0.0
+    a, b = hi - r * (hi - lo), lo + r * (hi - lo)
+    fa = fb = 0.0
+    for i in range(2):
+        rk4(y0, a if i == 0 else b, k1, P, MU, M, C, F, A, S, y_t)
+        rhs(y_t, S[_DY], P, MU, M, C, F, A)
+        if i == 0:
+            fa = F[Force.GEAR_TOOTH_AXIAL_N]
+        else:
+            fb = F[Force.GEAR_TOOTH_AXIAL_N]
+    while hi - lo > 1e-3 * P[Par.TOL] + 1e-6 * h:
+        if fa >= fb:
+            hi, b, fb = b, a, fa
+            a = hi - r * (hi - lo)
+            rk4(y0, a, k1, P, MU, M, C, F, A, S, y_t)
+            rhs(y_t, S[_DY], P, MU, M, C, F, A)
+            fa = F[Force.GEAR_TOOTH_AXIAL_N]
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + r * (hi - lo)
+            rk4(y0, b, k1, P, MU, M, C, F, A, S, y_t)
+            rhs(y_t, S[_DY], P, MU, M, C, F, A)
+            fb = F[Force.GEAR_TOOTH_AXIAL_N]
+        best = max(best, fa, fb)
+    return max(best, fa, fb)
+
+
+@kernel
+def _bump_peak(y, h, P, MU, M, C, F, A, PK, S):
+    """
+    Update the second-bump peak with the force at the substep end ``y``.
+
+    The force at the substep ends misses the peak between them: where the force ends
+    the substep below its straight extrapolation from the last two ends (it bent over
+    or dropped at a tooth corner) and that extrapolation reaches the running peak, the
+    peak is searched inside the substep, from its start state (kept in ``S``).
+    """
+    f0, f1, f2 = PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], F[Force.GEAR_TOOTH_AXIAL_N]
+    h0 = PK[Peak.BUMP_LAST_H]
+    trend = f1 + (f1 - f0) * h / h0 if h0 > 0.0 else f1
+    peak = max(PK[Peak.BUMP_N], f2)
+    if f2 < trend and trend >= PK[Peak.BUMP_N] and trend > 0.0:
+        peak = max(peak, _bump_in(S[_YS1], h, P, MU, M, C, F, A, S))
+        rhs(y, S[_DY], P, MU, M, C, F, A)   # F, A and the next first stage at y again
+    PK[Peak.BUMP_N] = peak
+    PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], PK[Peak.BUMP_LAST_H] = f1, f2, h
+
+
+@kernel
+def _after_substep(y, h, P, MU, M, C, F, A, PK, S):
     """Update the shift's peaks, apply the quasi-static ring deflection; True if y moved."""
     phase = int(M[Mode.PHASE])
     if PK[Peak.TRACKING] != 0.0:
@@ -128,7 +189,7 @@ def _after_substep(y, P, M, F, A, PK):
             PK[Peak.SLEEVE_N] = max(PK[Peak.SLEEVE_N], F[Force.SLEEVE_FORCE_N])
             PK[Peak.KNOB_N] = max(PK[Peak.KNOB_N], F[Force.KNOB_FORCE_N])
         elif in_dog_contact(phase):
-            PK[Peak.BUMP_N] = max(PK[Peak.BUMP_N], F[Force.GEAR_TOOTH_AXIAL_N])
+            _bump_peak(y, h, P, MU, M, C, F, A, PK, S)
         PK[Peak.POWER_W] = max(PK[Peak.POWER_W], F[Force.FRICTION_POWER_W])
         PK[Peak.TEMP_MAX_K] = max(PK[Peak.TEMP_MAX_K], y[T_RING])
     k = P[Par.K_RING]
@@ -188,6 +249,10 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
     k1 = S[_K1]
     settled = False
     substeps = 0
+    for i in range(N_STATE):
+        if y[i] != S[_Y1, i]:
+            PK[Peak.BUMP_LAST_H] = 0.0   # a handler moved the state: no force history
+            break
     while t_end - t > 1e-12:
         phase = int(M[Mode.PHASE])
         row = table[phase]
@@ -203,6 +268,8 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
         else:
             _copy(k1, S[_DY])
         contact = in_dog_contact(phase)
+        if contact:
+            _copy(S[_YS1], y)   # the substep's start, for the second-bump peak
         h = min(t_end - t, h_contact if contact else h_smooth, dynamic_step(y, P, M, F))
         rk4(y, h, k1, P, MU, M, C, F, A, S, S[_Y1])
         hit, h = _first_crossing(y, h, guards, P, MU, M, C, F, A, S)
@@ -211,7 +278,7 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
         _copy(y, S[_Y1])
         t += h
         substeps += 1
-        moved = _after_substep(y, P, M, F, A, PK)
+        moved = _after_substep(y, h, P, MU, M, C, F, A, PK, S)
         if hit >= 0:
             return CROSSED, hit, t, substeps
         for i in range(N_STATE):
