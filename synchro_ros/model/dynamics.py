@@ -25,6 +25,7 @@ from synchro_ros.model.state import (E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IN, Force
                                      W_G, W_O, W_SR, X_FK, X_REF, X_SD, X_SL, X_SR, Y_SD)
 
 SMOOTH_SPEED_M_S = 0.02      # regularisation of axial Coulomb friction signs
+NOTCH_ROUND_M = 2e-5         # rounding of the detent notch's bottom (seat)
 
 
 @kernel(inline=True)
@@ -231,6 +232,12 @@ def _first_free_fly(y, dy, P, MU, M, F, A):
 
 
 @kernel(inline=True)
+def notch_side(y):
+    """Return the detent flank's direction, -1 behind the notch's seat to +1 ahead."""
+    return math.tanh((y[X_SL] - y[X_SD]) / NOTCH_ROUND_M)
+
+
+@kernel(inline=True)
 def _detent(y, dy, P, M, F, A):
     """Return the detent's axial force on the sleeve (pushing the ring) [N]."""
     v = y[V_SL]
@@ -240,10 +247,13 @@ def _detent(y, dy, P, M, F, A):
         dy[E_FRIC] += force * v
         F[Force.DETENT_FRICTION_N] = abs(force)
     else:
-        # A V notch: behind its seat (side -1) the rear flank pushes the sleeve forward.
-        side = 1.0 if y[X_SL] >= y[X_SD] else -1.0
+        # A V notch: behind its seat the rear flank pushes the sleeve forward.  Its
+        # bottom is rounded over NOTCH_ROUND_M, so the flank's direction turns over
+        # continuously at the seat (an ideal V flips the preload's push there within
+        # a substep and RK4 across that jump made energy).
+        side = notch_side(y)
         radial = P[Par.NK] * (P[Par.Y0] + y[Y_SD])
-        gamma_eff = P[Par.ATAN_GAMMA] + side * P[Par.ATAN_MU_DETENT] * math.tanh(
+        gamma_eff = P[Par.ATAN_GAMMA] + math.copysign(P[Par.ATAN_MU_DETENT], side) * math.tanh(
             v / SMOOTH_SPEED_M_S)
         force = side * radial * math.tan(gamma_eff)
         dy[Y_SD] = side * v * P[Par.TAN_GAMMA]

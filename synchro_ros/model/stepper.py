@@ -15,12 +15,14 @@ at the start, since they are known to be <= 0 there under the same command.
 import math
 
 from synchro_ros.model.derived import MIN_STEP_S
-from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, rhs
+from synchro_ros.model.dynamics import (elastic_linkage, in_dog_contact, notch_side,
+                                        NOTCH_ROUND_M, rhs)
 from synchro_ros.model.guards import guard
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par, Peak, RingMode
 from synchro_ros.model.phases import Phase
-from synchro_ros.model.state import E_IN, Force, N_STATE, T_RING, W_G, W_SR, X_FK, X_SL
+from synchro_ros.model.state import (E_IN, Force, N_STATE, T_RING, V_SL, W_G, W_SR, X_FK, X_SD,
+                                     X_SL)
 
 REACHED, INSTANT, CROSSED, NONFINITE, BAD_COMMAND = 0, 1, 2, 3, 4   # why a kernel stopped
 # Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
@@ -229,10 +231,21 @@ def dynamic_step(y, P, M, F):
         rate = P[Par.MU_SLOPE_MAX] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP] * j_inv
         if rate > 0.0:
             cap = 2.0 / rate
-    if ring_free and int(M[Mode.PHASE]) == Phase.PRESYNC:
-        torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
-        if torque > 0.0:
-            cap = min(cap, 0.5 * P[Par.JR] * abs(y[W_G] - y[W_SR]) / torque)
+    if int(M[Mode.PHASE]) == Phase.PRESYNC:
+        if ring_free:
+            torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
+            if torque > 0.0:
+                cap = min(cap, 0.5 * P[Par.JR] * abs(y[W_G] - y[W_SR]) / torque)
+        if M[Mode.RELEASED] == 0.0:
+            # The rounded bottom of the detent notch is stiff within a few roundings of
+            # the seat; a sleeve heading for the seat does not step over it.
+            side = notch_side(y)
+            k = F[Force.DETENT_SPRING_N] * P[Par.TAN_GAMMA] * (1.0 - side * side) / NOTCH_ROUND_M
+            if k > 0.0:
+                cap = min(cap, 2.0 * math.sqrt(P[Par.M_SLEEVE] / k))
+            gap, v = y[X_SL] - y[X_SD], y[V_SL]
+            if gap * v < 0.0:
+                cap = min(cap, (abs(gap) + NOTCH_ROUND_M) / abs(v))
     return max(cap, MIN_STEP_S)
 
 
