@@ -104,6 +104,7 @@ def _common(y, dy, P, M, C, F, A):
         fs = max(-P[Par.SERVO_MAX], min(P[Par.SERVO_MAX], fs))
         # Braking to the commanded speed is not a pull-back; a backward command is.
         A[Aux.DRIVE] = fs if vcmd < 0.0 else max(fs, 0.0)
+        A[Aux.FS_BLOCKED] = fs
     elif elastic_linkage(P):
         fa = P[Par.GAIN] * knob
         A[Aux.DRIVE] = fa
@@ -112,6 +113,13 @@ def _common(y, dy, P, M, C, F, A):
             # Blocked on a compliant ring: linkage and ring springs in series.
             k_l, x_sl = k_l * P[Par.K_RING] / (k_l + P[Par.K_RING]), M[Mode.BLOCK_POS]
         fs = k_l * (y[X_FK] - x_sl) + P[Par.LK_C] * (y[V_FK] - y[V_SL])
+        if P[Par.K_RING] > 0.0 and int(M[Mode.PHASE]) == Phase.PRESYNC:
+            # What the series pair would push the stopped sleeve onto the chamfers with
+            # (``ring_chamfer``): the force ``synchronization`` would start from.
+            k_b = k_l * P[Par.K_RING] / (k_l + P[Par.K_RING])
+            A[Aux.FS_BLOCKED] = k_b * (y[X_FK] - P[Par.X_RING_CHAMFER]) + P[Par.LK_C] * y[V_FK]
+        else:
+            A[Aux.FS_BLOCKED] = fs
         dy[X_FK] = y[V_FK]
         dy[V_FK] = (fa - fs) / P[Par.LK_M]
         dy[E_IN] = fa * y[V_FK]
@@ -119,6 +127,7 @@ def _common(y, dy, P, M, C, F, A):
     else:
         fs = P[Par.GAIN] * knob
         A[Aux.DRIVE] = fs
+        A[Aux.FS_BLOCKED] = fs
     A[Aux.FS] = fs
     F[Force.SLEEVE_FORCE_N] = fs
     dy[IMP_SL] = fs

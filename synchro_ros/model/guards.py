@@ -69,8 +69,10 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
             return INACTIVE
         return abs(A[Aux.CONE_REQUIRED]) - A[Aux.CONE_STATIC] - 1e-9
     if gid == RING_CHAMFER:
-        if y[V_SL] <= 0.0 and A[Aux.FS] <= 0.0:
-            return INACTIVE   # resting on (or leaving) the chamfers: no new impact
+        if y[V_SL] <= 0.0 and A[Aux.FS_BLOCKED] <= 0.0:
+            # Resting on (or leaving) the chamfers, and blocked it would not push them:
+            # no new impact (on a compliant ring the pair's softer spring decides).
+            return INACTIVE
         return y[X_SL] - P[Par.X_RING_CHAMFER]
     if gid == LOCKED:
         return A[Aux.CHAMFER] if stuck else INACTIVE   # net sleeve force at rest

@@ -160,6 +160,7 @@ class Aux(Slots):
     CONE_STATIC = auto()     # static friction capacity of the cone [N*m]
     CHAMFER = auto()         # ring chamfer force while unblocking [N]
     INDEX_T = auto()         # index torque of the ring chamfers [N*m]
+    FS_BLOCKED = auto()      # force on the sleeve if it were blocked on the ring now [N]
 
 
 class Peak(Slots):
