@@ -11,11 +11,15 @@ The normal penetration ``d`` is a continuous function of (z, abs(s)): the smalle
 the penetrations into the tip land, the chamfer and the straight flank that can touch
 there.  The contact force is the gradient of the penalty energy k*d^2/2 plus damping
 and Coulomb friction along the surface, so the energy ledger closes exactly.
+``mesh_arc`` gives ``s`` from the state (the angle of output and gear and the mesh
+offset fixed at the dog plane).
 """
 
 import math
 
 from synchro_ros.model.jit import kernel
+from synchro_ros.model.layout import Mode, Par
+from synchro_ros.model.state import TH_G, TH_O
 
 FRICTION_SPEED_M_S = 0.05  # regularisation of the Coulomb sign (keeps h = 1e-4 stable)
 
@@ -73,3 +77,11 @@ def dog_force(half_pitch, land, backlash, dog_pass, sin_dog, cos_dog, tan_dog, k
     f_s = sign * (-normal * ga + fric * gz)
     loss = c * pen_rate * pen_rate + fric * slide
     return f_ax, f_s, normal, abs(fric), loss, energy
+
+
+@kernel(inline=True)
+def mesh_arc(y, P, M):
+    """Return the arc offset of a sleeve tooth from the centre of its gap [m]."""
+    pitch = P[Par.PITCH]
+    angle = (y[TH_O] - y[TH_G] + M[Mode.MESH_OFFSET] + 0.5 * pitch) % pitch - 0.5 * pitch
+    return P[Par.R_GEAR] * angle

@@ -14,7 +14,7 @@ stored energy (``Synchronizer.energy_j``) shares with the equations of motion.
 
 import math
 
-from synchro_ros.model.contact import dog_force
+from synchro_ros.model.contact import dog_force, mesh_arc
 from synchro_ros.model.derived import SMOOTH_OMEGA_RAD_S
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Cmd, Mode, N_FORCES, Par, RingMode
@@ -377,14 +377,6 @@ def _free_sleeve(y, dy, P, F, A, f_contact):
     F[Force.DETENT_FRICTION_N] = abs(f_res)
     F[Force.STRUT_RING_NORMAL_N] = max(f_res, 0.0)
     return max(f_res, 0.0)
-
-
-@kernel(inline=True)
-def mesh_arc(y, P, M):
-    """Return the arc offset of a sleeve tooth from the centre of its gap [m]."""
-    pitch = P[Par.PITCH]
-    angle = (y[TH_O] - y[TH_G] + M[Mode.MESH_OFFSET] + 0.5 * pitch) % pitch - 0.5 * pitch
-    return P[Par.R_GEAR] * angle
 
 
 @kernel(inline=True)

@@ -5,8 +5,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from synchro_ros.model import contact
-from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, mesh_arc, \
-    moving_sleeve_mass
+from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, moving_sleeve_mass
 from synchro_ros.model.state import TH_D, TH_O, V_FK, V_SL, W_D, W_G, W_O, W_SR, X_FK, X_SL, \
     Y_SD
 
@@ -38,5 +37,5 @@ def contact_j(sync: Any, y: Sequence[float]) -> float:
     pen = contact.penetration(d.half_pitch_arc_m, d.land_half_width_m, d.backlash_arc_m,
                               d.dog_pass_m, d.sin_dog, d.cos_dog, d.tan_dog,
                               y[X_SL] - sync.p.sleeve.gear_chamfer_position_m,
-                              mesh_arc(np.asarray(y, dtype=np.float64), sync.P, sync.M))[0]
+                              contact.mesh_arc(np.asarray(y, dtype=np.float64), sync.P, sync.M))[0]
     return 0.5 * sync.p.gear.contact_stiffness_n_per_m * pen * pen if pen > 0.0 else 0.0

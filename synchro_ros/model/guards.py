@@ -7,8 +7,7 @@ right-hand side evaluation at ``y`` left in ``F`` and ``A``.  Which guards each 
 watches, and what happens when one fires, is the table ``transitions.EVENTS``.
 """
 
-from synchro_ros.model.contact import penetration
-from synchro_ros.model.dynamics import mesh_arc
+from synchro_ros.model.contact import mesh_arc, penetration
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Mode, Par, RingMode
 from synchro_ros.model.state import Force, PHI_SR, V_SL, W_G, W_O, W_SR, X_SD, X_SL

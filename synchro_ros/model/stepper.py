@@ -15,8 +15,8 @@ at the start, since they are known to be <= 0 there under the same command.
 import math
 
 from synchro_ros.model.derived import MIN_STEP_S
-from synchro_ros.model.dynamics import (elastic_linkage, in_dog_contact, notch_side,
-                                        NOTCH_ROUND_M, rhs)
+from synchro_ros.model.dynamics import (elastic_linkage, in_dog_contact, NOTCH_ROUND_M,
+                                        notch_side, rhs)
 from synchro_ros.model.guards import guard
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par, Peak, RingMode
