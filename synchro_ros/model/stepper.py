@@ -26,8 +26,8 @@ from synchro_ros.model.state import (E_IN, Force, N_STATE, T_RING, V_SL, W_G, W_
 
 REACHED, INSTANT, CROSSED, NONFINITE, BAD_COMMAND = 0, 1, 2, 3, 4   # why a kernel stopped
 # Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
-_K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1, _YS1 = range(13)
-N_SCRATCH = 13
+_K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1, _YS0, _YS1 = range(14)
+N_SCRATCH = 14
 
 
 @kernel
@@ -126,9 +126,9 @@ def _bump_in(y0, h, P, MU, M, C, F, A, S):
     """
     Return the largest dog tooth axial force inside the substep of length ``h`` from ``y0``.
 
-    Golden-section search on the substep length: the force peaks either smoothly or at
-    a corner of the tooth (the contact passing from chamfer to flank drops it), where
-    the search closes on the value just before the corner.
+    Golden-section search on the substep length, to 1e-3 of it: the force peaks either
+    smoothly or at a corner of the tooth (the contact passing from chamfer to flank
+    drops it), where the search closes on the value just before the corner.
     """
     k1, y_t = S[_YMID], S[_YHI]
     rhs(y0, k1, P, MU, M, C, F, A)
@@ -144,7 +144,7 @@ def _bump_in(y0, h, P, MU, M, C, F, A, S):
             fa = F[Force.GEAR_TOOTH_AXIAL_N]
         else:
             fb = F[Force.GEAR_TOOTH_AXIAL_N]
-    while hi - lo > 1e-3 * P[Par.TOL] + 1e-6 * h:
+    while hi - lo > 1e-3 * h:
         if fa >= fb:
             hi, b, fb = b, a, fa
             a = hi - r * (hi - lo)
@@ -166,20 +166,20 @@ def _bump_peak(y, h, P, MU, M, C, F, A, PK, S):
     """
     Update the second-bump peak with the force at the substep end ``y``.
 
-    The force at the substep ends misses the peak between them: where the force ends
-    the substep below its straight extrapolation from the last two ends (it bent over
-    or dropped at a tooth corner) and that extrapolation reaches the running peak, the
-    peak is searched inside the substep, from its start state (kept in ``S``).
+    The force at the substep ends misses the peak between them: where the end before
+    this one is a local maximum and the highest yet, the peak is searched inside the
+    two substeps around it (from their start states, kept in ``S``).
     """
     f0, f1, f2 = PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], F[Force.GEAR_TOOTH_AXIAL_N]
     h0 = PK[Peak.BUMP_LAST_H]
-    trend = f1 + (f1 - f0) * h / h0 if h0 > 0.0 else f1
     peak = max(PK[Peak.BUMP_N], f2)
-    if f2 < trend and trend >= PK[Peak.BUMP_N] and trend > 0.0:
-        peak = max(peak, _bump_in(S[_YS1], h, P, MU, M, C, F, A, S))
+    if h0 > 0.0 and f1 > 0.0 and f1 >= f0 and f1 > f2 and f1 >= PK[Peak.BUMP_N]:
+        peak = max(peak, _bump_in(S[_YS0], h0, P, MU, M, C, F, A, S),
+                   _bump_in(S[_YS1], h, P, MU, M, C, F, A, S))
         rhs(y, S[_DY], P, MU, M, C, F, A)   # F, A and the next first stage at y again
     PK[Peak.BUMP_N] = peak
     PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], PK[Peak.BUMP_LAST_H] = f1, f2, h
+    _copy(S[_YS0], S[_YS1])
 
 
 @kernel
