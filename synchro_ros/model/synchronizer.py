@@ -20,8 +20,8 @@ import numpy as np
 
 from synchro_ros.errors import ConfigError, ModelFault
 from synchro_ros.model import budget, energy, layout as L, mesh_angle, stepper
-from synchro_ros.model.derived import Derived
 from synchro_ros.model.contact import mesh_arc
+from synchro_ros.model.derived import Derived
 from synchro_ros.model.dynamics import rhs
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par
 from synchro_ros.model.params import SynchroParams
