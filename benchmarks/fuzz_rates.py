@@ -4,7 +4,10 @@ Fuzz defect rates: the share of random shifts that break each invariant of the m
 Draws ``N`` seeded shifts over the typical car and truck ranges and ``N`` with three
 parameters redrawn over their full declared range (``test/fuzz_cases.py``), runs them
 and prints, per range, the runs accepted (invalid configurations are rejected with a
-ConfigError and not counted), and the share of runs with each defect.  A run whose
+ConfigError and not counted), and the share of runs with each defect.  A run that did
+not end but came to rest (``fuzz_cases.at_rest``: a force too weak for its
+configuration) is counted apart, not as a defect; one still moving or changing phase
+at the end is ``not_ended``.  A run whose
 step cap would need more than 2e7 substeps is counted as ``not_ended`` without being
 run (it would not end in useful time).
 
@@ -54,12 +57,17 @@ def rates(draw, n: int, seed: int, verbose: bool = False) -> None:
         counts.update(out.defects)
         if out.defects:
             counts['any'] += 1
+        if out.unfinished:
+            counts['at_rest'] += 1
+            examples.setdefault('at_rest', (case.cli(), out.detail, case.notes))
         for d in out.defects:
             examples.setdefault(d, (case.cli(), out.detail, case.notes))
     wall = time.perf_counter() - t0
     print(f'  {accepted} runs ({rejected} configurations rejected), {wall:.1f} s')
     for d in DEFECTS + ('any',):
         print(f'    {d:18s} {counts[d]:4d}  {100.0 * counts[d] / accepted:5.1f} %')
+    print(f'    {"(at rest, no defect)":18s} {counts["at_rest"]:4d}  '
+          f'{100.0 * counts["at_rest"] / accepted:5.1f} %')
     if verbose:
         for d, (cli, detail, notes) in examples.items():
             print(f'    e.g. {d}: {cli} [{", ".join(notes)}] -> {detail}')

@@ -137,35 +137,60 @@ class Outcome:
     rejected: Optional[str] = None   # the ConfigError of an invalid case
     detail: str = ''
     report: Optional[dict] = None
+    unfinished: bool = False         # did not end but at rest (``at_rest``): no defect
+
+
+SLOW_FACTOR = 5.0   # a run still moving at its end is run again this much longer
 
 
 def run_case(case: Case) -> Outcome:
-    """Run ``case`` and check every invariant on its samples and events."""
+    """
+    Run ``case`` and check every invariant on its samples and events.
+
+    A run that did not end within ``case.duration_s`` and is still moving is run again
+    ``SLOW_FACTOR`` times longer: if it then ends or comes to rest it was only slow
+    (``unfinished``, no defect: a heavy gear, a weak force), else it is ``not_ended``.
+    """
     try:
-        preset = load_preset(case.preset, case.overrides)
-        p = preset.params
-        pitch = 2.0 * math.pi / p.gear.dog_teeth
-        mode = 'velocity' if case.profile == 'velocity' else 'force'
-        profile = {'step': StepProfile(case.knob_force_n),
-                   'ramp': RampProfile(case.knob_force_n, 3.0 * case.knob_force_n / 0.1),
-                   'velocity': VelocityProfile(case.velocity_m_s)}[case.profile]
-        res = simulate(p, profile, InitialState(case.input_speed, case.output_speed),
-                       case.mesh_fraction * pitch * 0.999999, duration_s=case.duration_s,
-                       actuation_mode=mode)
+        p = load_preset(case.preset, case.overrides).params
+        res = _simulate(case, p, case.duration_s)
+        out = judge(res, p.sleeve.travel_m)
+        if out.defects == {'not_ended'}:
+            longer = judge(_simulate(case, p, SLOW_FACTOR * case.duration_s), p.sleeve.travel_m)
+            if not longer.defects:
+                return Outcome(frozenset(), detail=f'slow: {longer.detail or "ends later"}',
+                               report=longer.report, unfinished=True)
+            return longer
+        return out
     except ConfigError as err:
         return Outcome(frozenset(), rejected=str(err))
     except Exception as err:   # noqa: B902 - a traceback is the defect we count
         return Outcome(frozenset({'exception'}), detail=f'{type(err).__name__}: {err}')
-    return judge(res, p.sleeve.travel_m)
+
+
+def _simulate(case: Case, p: Any, duration_s: float) -> Any:
+    pitch = 2.0 * math.pi / p.gear.dog_teeth
+    mode = 'velocity' if case.profile == 'velocity' else 'force'
+    profile = {'step': StepProfile(case.knob_force_n),
+               'ramp': RampProfile(case.knob_force_n, 3.0 * case.knob_force_n / 0.1),
+               'velocity': VelocityProfile(case.velocity_m_s)}[case.profile]
+    return simulate(p, profile, InitialState(case.input_speed, case.output_speed),
+                    case.mesh_fraction * pitch * 0.999999, duration_s=duration_s,
+                    actuation_mode=mode)
 
 
 def judge(res: Any, travel_m: float) -> Outcome:
     found, detail = set(), []
+    unfinished = False
     if res.status != 'running':
         found.add('failed')
         detail.append(res.message)
     elif res.report is None:
-        found.add('not_ended')
+        if at_rest(res):
+            unfinished = True   # the force is too weak for this configuration
+            detail.append(f'at rest in {Phase(int(res.phase[-1])).public_name}')
+        else:
+            found.add('not_ended')
     x = res.states['sleeve_position_m']
     finite = np.isfinite(x)
     if np.any((x[finite] < -SLEEVE_EPS_M) | (x[finite] > travel_m + SLEEVE_EPS_M)):
@@ -190,7 +215,27 @@ def judge(res: Any, travel_m: float) -> Outcome:
             detail.append(f'energy error {rep["energy_balance_error"]:.3g}')
         if rep['completed'] and rep['sync_time_s'] is None:
             found.add('sync_time_missing')
-    return Outcome(frozenset(found), detail='; '.join(detail), report=rep)
+    return Outcome(frozenset(found), detail='; '.join(detail), report=rep,
+                   unfinished=unfinished)
+
+
+REST_WINDOW_S = 0.5      # a run that did not end is at rest if, over its last 0.5 s,
+REST_SPEED_M_S = 1e-4    # no transition happened and the sleeve moved slower than this
+
+
+def at_rest(res: Any) -> bool:
+    """
+    Return True if a run that did not end had come to rest (not a defect).
+
+    No transition in its last ``REST_WINDOW_S`` and the sleeve still: the force is too
+    weak to go on (below the neutral holding force, held by the detent, or a cone
+    torque below the drag keeps the speeds apart), a state the physics allows.
+    """
+    t_end = res.time_s[-1]
+    if t_end < REST_WINDOW_S or any(ev.time_s > t_end - REST_WINDOW_S for ev in res.events):
+        return False
+    late = res.time_s > t_end - REST_WINDOW_S
+    return bool(np.max(np.abs(res.states['sleeve_velocity_m_s'][late])) < REST_SPEED_M_S)
 
 
 def phase_reached(res: Any, phase: Phase) -> bool:

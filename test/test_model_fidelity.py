@@ -7,7 +7,7 @@ parameter ranges, and each reproducer of the issue as a regression test.
 
 import math
 
-from fuzz_cases import full_range_case, judge, run_case, typical_case
+from fuzz_cases import at_rest, full_range_case, judge, run_case, typical_case
 from model_helpers import run_until
 import numpy as np
 import pytest
@@ -15,8 +15,8 @@ from synchro_ros.cli import sim
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset
 from synchro_ros.model import InitialState, Phase, simulate, StepProfile, Synchronizer
-from synchro_ros.model.invariants import Checker, InvariantError, phase_step_allowed
 from synchro_ros.model.derived import Derived
+from synchro_ros.model.invariants import Checker, InvariantError, LEDGERS, phase_step_allowed
 from synchro_ros.model.state import Command, E_FRIC, V_SL, W_G, W_O, X_SL
 
 HARD = {'exception', 'not_ended', 'sleeve_travel', 'ledger', 'phase_order',
@@ -46,9 +46,13 @@ def test_fuzz_typical_ranges_keep_every_invariant():
 
 def test_fuzz_full_ranges_keep_travel_ledgers_and_order():
     runs = _fuzz(full_range_case, 120, 11)
-    bad = [(c.cli(), c.notes, o.defects, o.detail) for c, o in runs
-           if o.defects & {'exception', 'sleeve_travel', 'ledger', 'phase_order'}]
+    # Every run ends or comes to rest (a force too weak for its configuration).
+    bad = [(c.cli(), c.notes, o.defects, o.detail) for c, o in runs if o.defects & HARD]
     assert not bad, bad[:3]
+    # Energy within 1 % and no failure in nearly every run (at the time of writing:
+    # 2 and 1 of 120; before the fixes of issue 10: 3.7 % and 0.7 % over 300).
+    assert sum('energy' in o.defects for _, o in runs) <= 0.05 * len(runs)
+    assert sum('failed' in o.defects for _, o in runs) <= 0.02 * len(runs)
 
 
 def _run(*sets, w_in=300.0, w_out=210.0, force=None, preset='passenger_car', **kw):
@@ -292,3 +296,35 @@ def test_dog_chamfers_catch_a_slipping_gear_or_ratchet(fraction, outcome):
     else:
         assert Phase.GEAR_TURNING in [e.to_phase for e in events]
         assert sync.report['final_delta_omega_rad_s'] == 0.0
+
+
+# ------------------------------------------- the detent notch's seat (fuzz, full ranges)
+@pytest.mark.parametrize('sets,force', [
+    (('model.detent.spring_stiffness_n_per_m=2.07e6', 'model.sleeve.mass_kg=0.12'), 41.0),
+    (('model.linkage.mass_kg=313', 'model.detent.spring_stiffness_n_per_m=2.78e6'), 70.0),
+])
+def test_a_sleeve_held_in_the_detent_notch_makes_no_energy(sets, force):
+    # A stiff detent's preload (6 to 8 kN on the ramp) flipped its push at the notch's
+    # seat within a substep: the sleeve bounced off the seat faster than it came (the
+    # first went on to the dogs), and the friction ledger fell by 3 to 13 mJ.  The
+    # rounded seat holds it there, at rest, every ledger rising.
+    res, p = _run(*sets, force=force)
+    for name in LEDGERS:
+        assert np.all(np.diff(res.states[name]) >= -1e-12), name
+    assert res.report is None and res.phase[-1] == int(Phase.PRESYNC)
+    assert at_rest(res)
+    assert np.max(res.states['sleeve_position_m']) < p.ring.axial_gap_m + 1e-5
+
+
+def test_no_chatter_between_a_compliant_ring_and_its_chamfers():
+    # A typical truck shift (the 108th draw of seed 7) on an elastic linkage and a
+    # compliant ring: with the fork moving back, presync said 'push onto the chamfers'
+    # (linkage spring alone) and synchronization 'release' (the softer springs in
+    # series): 45879 such pairs at one instant, then 'substep budget exceeded'.
+    rng = np.random.default_rng(7)
+    for _ in range(108):
+        case = typical_case(rng)
+    assert case.overrides['ring.axial_stiffness_n_per_m'] > 0.0
+    out = run_case(case)
+    assert not out.defects, out.detail
+    assert out.report['completed']

@@ -77,7 +77,11 @@ def test_second_bump_situations_and_montecarlo(results):
     assert {r['mesh_situation'] for r in sweep} == set(MESH_SITUATIONS)
     by = {s: [r['second_bump_ratio'] for r in sweep if r['mesh_situation'] == s]
           for s in MESH_SITUATIONS}
-    assert max(by['straight']) < 0.2 < min(by['flank_forward'] + by['flank_backward'])
+    # The gear meets the dogs about 6 rad/s slower than the hub (the cone cannot hold it
+    # after unblocking), so even the straight mesh touches a chamfer; a chamfer that
+    # turns the gear forward takes that slip out too and peaks above one turning it back.
+    assert min(by['flank_forward']) > max(by['flank_backward'])
+    assert max(by['straight']) > 1.0
     for row in sweep:
         assert row['second_bump_ratio'] == pytest.approx(
             row['second_bump_peak_n'] / row['sync_force_n'])
