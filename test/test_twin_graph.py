@@ -192,7 +192,10 @@ def test_default_shift_phases_and_report(twin: Probe) -> None:
     seq = list(twin.phases)
     while seq and seq[0] == 'neutral':   # the latched phase after the reset
         seq.pop(0)
-    assert ['neutral'] + seq == DEFAULT_SHIFT, twin.phases
+    # The gear meets the dogs slipping: at some mesh angles the gap drifts under the
+    # sleeve tooth and it enters without touching a chamfer (no gear_turning).
+    no_touch = [p for p in DEFAULT_SHIFT if p != 'gear_turning']
+    assert ['neutral'] + seq in (DEFAULT_SHIFT, no_touch), twin.phases
     report = twin.reports[-1]
     values = {kv.key: kv.value for kv in report.values}
     assert report.level == DiagnosticStatus.OK

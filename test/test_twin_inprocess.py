@@ -399,7 +399,7 @@ def test_two_shifts_ending_in_one_publish_step_publish_two_reports(ctx) -> None:
         node.pub_report.publish = got.append
         twin = node.state
         assert twin.substeps == 1
-        twin.sync.step(0.004, Command(knob_force_n=70.0))
+        twin.sync.step(0.006, Command(knob_force_n=70.0))
         with twin.lock:
             assert node._advance(Command(knob_force_n=-10.0))
         assert len(got) == 2 and all(s.message.startswith('aborted') for s in got)
