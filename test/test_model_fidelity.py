@@ -328,3 +328,15 @@ def test_no_chatter_between_a_compliant_ring_and_its_chamfers():
     out = run_case(case)
     assert not out.defects, out.detail
     assert out.report['completed']
+
+
+@pytest.mark.parametrize('force', [49.8, 60.0])
+def test_a_detent_too_strong_for_the_force_holds_the_sleeve(force):
+    # Preload 17.8 mm, detent friction 0.381: the detent releases at about 1.1 kN, the
+    # sleeve gets 270-320 N. The friction's regularisation (a stiff damper near rest)
+    # was stepped at 1 ms: it chattered, made 22-35 % of the input work and pushed the
+    # sleeve through the detent to an 'engaged' shift. Now the detent holds it.
+    res, p = _run('model.detent.friction_coefficient=0.381',
+                  'model.detent.preload_compression_m=0.0178', force=force, mesh=0.01)
+    assert res.report is None and res.phase[-1] == int(Phase.PRESYNC)
+    assert at_rest(res) and not judge(res, p.sleeve.travel_m).defects

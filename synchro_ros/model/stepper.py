@@ -16,7 +16,7 @@ import math
 
 from synchro_ros.model.derived import MIN_STEP_S
 from synchro_ros.model.dynamics import (elastic_linkage, in_dog_contact, NOTCH_ROUND_M,
-                                        notch_side, rhs)
+                                        notch_side, rhs, SMOOTH_SPEED_M_S)
 from synchro_ros.model.guards import guard
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par, Peak, RingMode
@@ -236,16 +236,28 @@ def dynamic_step(y, P, M, F):
             torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
             if torque > 0.0:
                 cap = min(cap, 0.5 * P[Par.JR] * abs(y[W_G] - y[W_SR]) / torque)
+        # The detent friction's regularisation (tanh(v/0.02 m/s)) is a stiff damper on
+        # a sleeve that the detent holds near rest: resolve it there.
+        th = math.tanh(y[V_SL] / SMOOTH_SPEED_M_S)
+        t_fwd = math.tan(P[Par.ATAN_GAMMA] + P[Par.ATAN_MU_DETENT])
+        slope = max(P[Par.ATAN_MU_DETENT] * (1.0 + t_fwd * t_fwd), P[Par.MU_DETENT])
+        damp = F[Force.DETENT_SPRING_N] * slope * (1.0 - th * th) / SMOOTH_SPEED_M_S
+        if damp > 0.0:
+            cap = min(cap, 2.0 * P[Par.M_SLEEVE] / damp)
         if M[Mode.RELEASED] == 0.0:
             # The rounded bottom of the detent notch is stiff within a few roundings of
-            # the seat; a sleeve heading for the seat does not step over it.
+            # the seat; a sleeve moving or driven towards the seat does not step over it.
             side = notch_side(y)
             k = F[Force.DETENT_SPRING_N] * P[Par.TAN_GAMMA] * (1.0 - side * side) / NOTCH_ROUND_M
             if k > 0.0:
                 cap = min(cap, 2.0 * math.sqrt(P[Par.M_SLEEVE] / k))
             gap, v = y[X_SL] - y[X_SD], y[V_SL]
+            a = (F[Force.SLEEVE_FORCE_N] - F[Force.DETENT_AXIAL_N]) / P[Par.M_SLEEVE]
+            reach = abs(gap) + NOTCH_ROUND_M
             if gap * v < 0.0:
-                cap = min(cap, (abs(gap) + NOTCH_ROUND_M) / abs(v))
+                cap = min(cap, reach / abs(v))
+            if gap * a < 0.0:
+                cap = min(cap, math.sqrt(2.0 * reach / abs(a)))
     return max(cap, MIN_STEP_S)
 
 
