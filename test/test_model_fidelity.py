@@ -7,15 +7,17 @@ parameter ranges, and each reproducer of the issue as a regression test.
 
 import math
 
-from fuzz_cases import full_range_case, judge, run_case, typical_case
+from fuzz_cases import at_rest, full_range_case, judge, run_case, typical_case
+from model_helpers import run_until
 import numpy as np
 import pytest
 from synchro_ros.cli import sim
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_preset
 from synchro_ros.model import InitialState, Phase, simulate, StepProfile, Synchronizer
-from synchro_ros.model.invariants import Checker, InvariantError, phase_step_allowed
-from synchro_ros.model.state import Command, E_FRIC, X_SL
+from synchro_ros.model.derived import Derived
+from synchro_ros.model.invariants import Checker, InvariantError, LEDGERS, phase_step_allowed
+from synchro_ros.model.state import Command, E_FRIC, V_SL, W_G, W_O, X_SL
 
 HARD = {'exception', 'not_ended', 'sleeve_travel', 'ledger', 'phase_order',
         'sync_time_missing'}
@@ -44,9 +46,13 @@ def test_fuzz_typical_ranges_keep_every_invariant():
 
 def test_fuzz_full_ranges_keep_travel_ledgers_and_order():
     runs = _fuzz(full_range_case, 120, 11)
-    bad = [(c.cli(), c.notes, o.defects, o.detail) for c, o in runs
-           if o.defects & {'exception', 'sleeve_travel', 'ledger', 'phase_order'}]
+    # Every run ends or comes to rest (a force too weak for its configuration).
+    bad = [(c.cli(), c.notes, o.defects, o.detail) for c, o in runs if o.defects & HARD]
     assert not bad, bad[:3]
+    # Energy within 1 % and no failure in nearly every run (at the time of writing:
+    # 2 and 1 of 120; before the fixes of issue 10: 3.7 % and 0.7 % over 300).
+    assert sum('energy' in o.defects for _, o in runs) <= 0.05 * len(runs)
+    assert sum('failed' in o.defects for _, o in runs) <= 0.02 * len(runs)
 
 
 def _run(*sets, w_in=300.0, w_out=210.0, force=None, preset='passenger_car', **kw):
@@ -204,21 +210,22 @@ def test_blocking_figures_agree_with_the_models_decision(angle, boost):
 
 # ------------------------------------------- two shifts ending within one step (item 10)
 def _pulled_back_model() -> Synchronizer:
-    """Return a model 4 ms into a 70 N shift on the elastic linkage of the defaults."""
+    """Return a model 6 ms into a 70 N shift on the elastic linkage of the defaults."""
     sync = Synchronizer()
-    sync.step(0.004, Command(knob_force_n=70.0))
+    sync.step(0.006, Command(knob_force_n=70.0))
     return sync
 
 
 def test_two_shifts_ending_in_one_step_keep_both_reports() -> None:
-    # Pulled back at -10 N: the sleeve returns to neutral (aborted at 0.061 s), the
-    # linkage's rebound starts a second shift (0.082 s), which also ends in neutral
-    # (0.097 s), all inside one 0.1 s step.
+    # Pulled back at -10 N: the linkage still drives the sleeve onto the ring chamfers,
+    # then its rebound pulls it back to neutral (aborted at 0.036 s), the next rebound
+    # starts a second shift (0.057 s), which also ends in neutral (0.071 s), all inside
+    # one 0.1 s step.
     result = _pulled_back_model().step(0.1, Command(knob_force_n=-10.0))
     assert [r['outcome'] for r in result.reports] == ['aborted', 'aborted']
     first, second = (r['shift_start_s'] for r in result.reports)
     assert all(r['phase_start_s.first_free_fly'] == 0.0 for r in result.reports)
-    assert first < 0.01 < 0.07 < second < 0.104
+    assert first < 0.01 < 0.05 < second < 0.106
     assert result.report is result.reports[-1]
 
 
@@ -228,3 +235,109 @@ def test_simulate_keeps_the_first_of_two_reports_in_one_sample(series: bool) -> 
     res = simulate(model=_pulled_back_model(), profile=profile, sample_s=0.1)
     assert res.report['outcome'] == 'aborted'
     assert res.report['shift_start_s'] < 0.01     # the first shift's
+
+
+# ------------------------------------------- pull-back with an elastic linkage (item 2)
+def test_pull_back_waits_for_the_linkage_and_returns_to_neutral() -> None:
+    # 70 N for 8 ms, then -10 N: the knob pulls while the linkage's 6 kg still drive
+    # the sleeve forward.  It used to count as a pull-back at once; the sleeve then
+    # flew on through the synchronizer to the end stop at 88 rad/s of slip (a clash
+    # at full travel), and clash and return fired each other until the cascade failed.
+    sync = Synchronizer(load_preset('passenger_car').params, mesh_angle_rad=0.01)
+    events, reports = [], []
+    for k in range(300):
+        result = sync.step(1e-3, Command(knob_force_n=70.0 if k < 8 else -10.0))
+        events += result.events
+        reports += result.reports
+        assert 0.0 <= sync.y[X_SL] <= sync.p.sleeve.ring_chamfer_position_m + 1e-9
+    assert sync.status == 'running', sync.message
+    assert sync.phase == Phase.NEUTRAL
+    assert reports and {r['outcome'] for r in reports} == {'aborted'}
+    pulls = [e for e in events if e.reason == 'pulled back towards neutral']
+    assert pulls and all(e.time_s > 0.008 for e in pulls)
+    assert not any(e.to_phase == Phase.CLASH for e in events)
+
+
+def test_clash_at_the_return_stop_lets_the_sleeve_go_back() -> None:
+    # A returning sleeve driven forward to its end stop at a slip above the threshold
+    # clashes there; pulled back, it returns (it stayed past the stop and re-clashed).
+    p = load_preset('passenger_car', {'model.linkage.stiffness_n_per_m': 0.0}).params
+    sync = Synchronizer(p, InitialState(300.0, 210.0), 0.01)
+    sync.phase, sync.returning = Phase.FIRST_FREE_FLY, True
+    sync.start_shift()
+    sync.y[X_SL], sync.y[V_SL] = p.sleeve.travel_m - 1e-4, 0.3
+    sync.step(2e-3, Command(knob_force_n=0.0))
+    assert sync.phase == Phase.CLASH and sync.y[X_SL] == p.sleeve.travel_m
+    for _ in range(100):
+        sync.step(1e-3, Command(knob_force_n=-40.0))
+    assert sync.status == 'running', sync.message
+    assert sync.phase == Phase.NEUTRAL
+
+
+# ------------------------------------------- a slipping gear at the dogs (item 8)
+@pytest.mark.parametrize('fraction,outcome', [(0.8, 'engaged'), (1.2, 'clash')])
+def test_dog_chamfers_catch_a_slipping_gear_or_ratchet(fraction, outcome):
+    # The sleeve crosses the dog chamfers (dog_pass_m) at v; the gear turns
+    # |slip| * R_d * dog_pass_m / v of arc meanwhile: below one pitch the chamfer
+    # catches it, above it the next dog arrives first and the teeth ratchet.
+    pr = load_preset('passenger_car')
+    p, d = pr.params, Derived(pr.params)
+    v = 0.5
+    critical = v * 2.0 * d.half_pitch_arc_m / (p.chamfer.gear_radius_m * d.dog_pass_m)
+    sync = Synchronizer(p, pr.initial, 0.05)
+    run_until(sync, Phase.SECOND_FREE_FLY, pr.knob_force_n)
+    sync.y[X_SL] = p.sleeve.gear_chamfer_position_m - 1e-6
+    sync.y[V_SL], sync.y[W_G] = v, sync.y[W_O] - fraction * critical
+    events = []
+    while sync.report is None and sync.t < 1.0:
+        events += sync.step(1e-3, Command(knob_force_n=pr.knob_force_n)).events
+    assert sync.report['outcome'] == outcome
+    if outcome == 'clash':
+        assert events[-1].reason.startswith('dog chamfers ratchet at slip')
+    else:
+        assert Phase.GEAR_TURNING in [e.to_phase for e in events]
+        assert sync.report['final_delta_omega_rad_s'] == 0.0
+
+
+# ------------------------------------------- the detent notch's seat (fuzz, full ranges)
+@pytest.mark.parametrize('sets,force', [
+    (('model.detent.spring_stiffness_n_per_m=2.07e6', 'model.sleeve.mass_kg=0.12'), 41.0),
+    (('model.linkage.mass_kg=313', 'model.detent.spring_stiffness_n_per_m=2.78e6'), 70.0),
+])
+def test_a_sleeve_held_in_the_detent_notch_makes_no_energy(sets, force):
+    # A stiff detent's preload (6 to 8 kN on the ramp) flipped its push at the notch's
+    # seat within a substep: the sleeve bounced off the seat faster than it came (the
+    # first went on to the dogs), and the friction ledger fell by 3 to 13 mJ.  The
+    # rounded seat holds it there, at rest, every ledger rising.
+    res, p = _run(*sets, force=force)
+    for name in LEDGERS:
+        assert np.all(np.diff(res.states[name]) >= -1e-12), name
+    assert res.report is None and res.phase[-1] == int(Phase.PRESYNC)
+    assert at_rest(res)
+    assert np.max(res.states['sleeve_position_m']) < p.ring.axial_gap_m + 1e-5
+
+
+def test_no_chatter_between_a_compliant_ring_and_its_chamfers():
+    # A typical truck shift (the 108th draw of seed 7) on an elastic linkage and a
+    # compliant ring: with the fork moving back, presync said 'push onto the chamfers'
+    # (linkage spring alone) and synchronization 'release' (the softer springs in
+    # series): 45879 such pairs at one instant, then 'substep budget exceeded'.
+    rng = np.random.default_rng(7)
+    for _ in range(108):
+        case = typical_case(rng)
+    assert case.overrides['ring.axial_stiffness_n_per_m'] > 0.0
+    out = run_case(case)
+    assert not out.defects, out.detail
+    assert out.report['completed']
+
+
+@pytest.mark.parametrize('force', [49.8, 60.0])
+def test_a_detent_too_strong_for_the_force_holds_the_sleeve(force):
+    # Preload 17.8 mm, detent friction 0.381: the detent releases at about 1.1 kN, the
+    # sleeve gets 270-320 N. The friction's regularisation (a stiff damper near rest)
+    # was stepped at 1 ms: it chattered, made 22-35 % of the input work and pushed the
+    # sleeve through the detent to an 'engaged' shift. Now the detent holds it.
+    res, p = _run('model.detent.friction_coefficient=0.381',
+                  'model.detent.preload_compression_m=0.0178', force=force, mesh=0.01)
+    assert res.report is None and res.phase[-1] == int(Phase.PRESYNC)
+    assert at_rest(res) and not judge(res, p.sleeve.travel_m).defects

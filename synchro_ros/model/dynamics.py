@@ -14,7 +14,7 @@ stored energy (``Synchronizer.energy_j``) shares with the equations of motion.
 
 import math
 
-from synchro_ros.model.contact import dog_force
+from synchro_ros.model.contact import dog_force, mesh_arc
 from synchro_ros.model.derived import SMOOTH_OMEGA_RAD_S
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Cmd, Mode, N_FORCES, Par, RingMode
@@ -25,6 +25,7 @@ from synchro_ros.model.state import (E_CONE, E_DAMP, E_DRAG, E_FRIC, E_IN, Force
                                      W_G, W_O, W_SR, X_FK, X_REF, X_SD, X_SL, X_SR, Y_SD)
 
 SMOOTH_SPEED_M_S = 0.02      # regularisation of axial Coulomb friction signs
+NOTCH_ROUND_M = 2e-5         # rounding of the detent notch's bottom (seat)
 
 
 @kernel(inline=True)
@@ -107,6 +108,7 @@ def _common(y, dy, P, M, C, F, A):
         fs = max(-P[Par.SERVO_MAX], min(P[Par.SERVO_MAX], fs))
         # Braking to the commanded speed is not a pull-back; a backward command is.
         A[Aux.DRIVE] = fs if vcmd < 0.0 else max(fs, 0.0)
+        A[Aux.FS_BLOCKED] = fs
     elif elastic_linkage(P):
         fa = P[Par.GAIN] * knob
         A[Aux.DRIVE] = fa
@@ -115,6 +117,13 @@ def _common(y, dy, P, M, C, F, A):
             # Blocked on a compliant ring: linkage and ring springs in series.
             k_l, x_sl = k_l * P[Par.K_RING] / (k_l + P[Par.K_RING]), M[Mode.BLOCK_POS]
         fs = k_l * (y[X_FK] - x_sl) + P[Par.LK_C] * (y[V_FK] - y[V_SL])
+        if P[Par.K_RING] > 0.0 and int(M[Mode.PHASE]) == Phase.PRESYNC:
+            # What the series pair would push the stopped sleeve onto the chamfers with
+            # (``ring_chamfer``): the force ``synchronization`` would start from.
+            k_b = k_l * P[Par.K_RING] / (k_l + P[Par.K_RING])
+            A[Aux.FS_BLOCKED] = k_b * (y[X_FK] - P[Par.X_RING_CHAMFER]) + P[Par.LK_C] * y[V_FK]
+        else:
+            A[Aux.FS_BLOCKED] = fs
         dy[X_FK] = y[V_FK]
         dy[V_FK] = (fa - fs) / P[Par.LK_M]
         dy[E_IN] = fa * y[V_FK]
@@ -122,6 +131,7 @@ def _common(y, dy, P, M, C, F, A):
     else:
         fs = P[Par.GAIN] * knob
         A[Aux.DRIVE] = fs
+        A[Aux.FS_BLOCKED] = fs
     A[Aux.FS] = fs
     F[Force.SLEEVE_FORCE_N] = fs
     dy[IMP_SL] = fs
@@ -235,6 +245,12 @@ def _first_free_fly(y, dy, P, MU, M, F, A):
 
 
 @kernel(inline=True)
+def notch_side(y):
+    """Return the detent flank's direction, -1 behind the notch's seat to +1 ahead."""
+    return math.tanh((y[X_SL] - y[X_SD]) / NOTCH_ROUND_M)
+
+
+@kernel(inline=True)
 def _detent(y, dy, P, M, F, A):
     """Return the detent's axial force on the sleeve (pushing the ring) [N]."""
     v = y[V_SL]
@@ -244,10 +260,13 @@ def _detent(y, dy, P, M, F, A):
         dy[E_FRIC] += force * v
         F[Force.DETENT_FRICTION_N] = abs(force)
     else:
-        # A V notch: behind its seat (side -1) the rear flank pushes the sleeve forward.
-        side = 1.0 if y[X_SL] >= y[X_SD] else -1.0
+        # A V notch: behind its seat the rear flank pushes the sleeve forward.  Its
+        # bottom is rounded over NOTCH_ROUND_M, so the flank's direction turns over
+        # continuously at the seat (an ideal V flips the preload's push there within
+        # a substep and RK4 across that jump made energy).
+        side = notch_side(y)
         radial = P[Par.NK] * (P[Par.Y0] + y[Y_SD])
-        gamma_eff = P[Par.ATAN_GAMMA] + side * P[Par.ATAN_MU_DETENT] * math.tanh(
+        gamma_eff = P[Par.ATAN_GAMMA] + math.copysign(P[Par.ATAN_MU_DETENT], side) * math.tanh(
             v / SMOOTH_SPEED_M_S)
         force = side * radial * math.tan(gamma_eff)
         dy[Y_SD] = side * v * P[Par.TAN_GAMMA]
@@ -362,14 +381,6 @@ def _free_sleeve(y, dy, P, F, A, f_contact):
     F[Force.DETENT_FRICTION_N] = abs(f_res)
     F[Force.STRUT_RING_NORMAL_N] = max(f_res, 0.0)
     return max(f_res, 0.0)
-
-
-@kernel(inline=True)
-def mesh_arc(y, P, M):
-    """Return the arc offset of a sleeve tooth from the centre of its gap [m]."""
-    pitch = P[Par.PITCH]
-    angle = (y[TH_O] - y[TH_G] + M[Mode.MESH_OFFSET] + 0.5 * pitch) % pitch - 0.5 * pitch
-    return P[Par.R_GEAR] * angle
 
 
 @kernel(inline=True)

@@ -7,8 +7,7 @@ right-hand side evaluation at ``y`` left in ``F`` and ``A``.  Which guards each 
 watches, and what happens when one fires, is the table ``transitions.EVENTS``.
 """
 
-from synchro_ros.model.contact import penetration
-from synchro_ros.model.dynamics import mesh_arc
+from synchro_ros.model.contact import mesh_arc, penetration
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Mode, Par, RingMode
 from synchro_ros.model.state import Force, PHI_SR, V_SL, W_G, W_O, W_SR, X_SD, X_SL
@@ -27,6 +26,19 @@ GUARD_NAMES = ('shift_start', 'pull_back', 'ring_contact', 'neutral_reached',
 
 
 @kernel(inline=True)
+def _pulled(P, A):
+    """
+    Return how far the driver pulls the sleeve back beyond the holding force [N].
+
+    The driver pulls and the linkage passes it on: knob and sleeve force both below
+    -holding force.  A linkage rebound alone does not pull back, and neither does a
+    knob pulling while the elastic linkage still pushes the sleeve forward (its mass
+    carries on).
+    """
+    return min(-A[Aux.DRIVE], -A[Aux.FS]) - P[Par.HOLD]
+
+
+@kernel(inline=True)
 def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
     """Return the value of guard ``gid`` at ``y`` (fires when positive)."""
     returning = M[Mode.RETURNING] != 0.0
@@ -36,7 +48,7 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
     if gid == SHIFT_START:
         return A[Aux.FS] - P[Par.HOLD]
     if gid == PULL_BACK:
-        return INACTIVE if returning else -A[Aux.DRIVE] - P[Par.HOLD]
+        return INACTIVE if returning else _pulled(P, A)
     if gid == RING_CONTACT:
         return INACTIVE if returning else y[X_SL] - P[Par.GAP]
     if gid == NEUTRAL_REACHED:
@@ -56,8 +68,10 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
             return INACTIVE
         return abs(A[Aux.CONE_REQUIRED]) - A[Aux.CONE_STATIC] - 1e-9
     if gid == RING_CHAMFER:
-        if y[V_SL] <= 0.0 and A[Aux.FS] <= 0.0:
-            return INACTIVE   # resting on (or leaving) the chamfers: no new impact
+        if y[V_SL] <= 0.0 and A[Aux.FS_BLOCKED] <= 0.0:
+            # Resting on (or leaving) the chamfers, and blocked it would not push them:
+            # no new impact (on a compliant ring the pair's softer spring decides).
+            return INACTIVE
         return y[X_SL] - P[Par.X_RING_CHAMFER]
     if gid == LOCKED:
         return A[Aux.CHAMFER] if stuck else INACTIVE   # net sleeve force at rest
@@ -80,8 +94,7 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
     if gid == RING_REBLOCK:
         return M[Mode.INDEX_SIGN] * y[PHI_SR] - P[Par.INDEX_PLAY]
     if gid == DISENGAGE:
-        # The driver pulls and the linkage passes it on (a linkage rebound alone does not).
-        return min(-A[Aux.DRIVE], -A[Aux.FS]) - P[Par.HOLD]
+        return _pulled(P, A)
     if gid == RETURN_STOP:
         return y[X_SL] - P[Par.TRAVEL] if returning else INACTIVE
     return y[X_SL] - P[Par.TRAVEL]   # END_STOP

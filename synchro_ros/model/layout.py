@@ -162,6 +162,7 @@ class Aux(Slots):
     CONE_STATIC = auto()     # static friction capacity of the cone [N*m]
     CHAMFER = auto()         # ring chamfer force while unblocking [N]
     INDEX_T = auto()         # index torque of the ring chamfers [N*m]
+    FS_BLOCKED = auto()      # force on the sleeve if it were blocked on the ring now [N]
 
 
 class Peak(Slots):
@@ -171,6 +172,9 @@ class Peak(Slots):
     SLEEVE_N = auto()     # peak sleeve force in synchronization [N]
     KNOB_N = auto()       # peak knob force in synchronization [N]
     BUMP_N = auto()       # peak dog tooth axial force (second bump) [N]
+    BUMP_LAST_N = auto()  # that force at the end of the last two contact substeps [N]
+    BUMP_PREV_N = auto()
+    BUMP_LAST_H = auto()  # and the length of the last of them [s]
     POWER_W = auto()      # peak cone friction power [W]
     TEMP_MAX_K = auto()   # highest ring temperature [K]
 

@@ -15,17 +15,19 @@ at the start, since they are known to be <= 0 there under the same command.
 import math
 
 from synchro_ros.model.derived import MIN_STEP_S
-from synchro_ros.model.dynamics import elastic_linkage, in_dog_contact, rhs
+from synchro_ros.model.dynamics import (elastic_linkage, in_dog_contact, NOTCH_ROUND_M,
+                                        notch_side, rhs, SMOOTH_SPEED_M_S)
 from synchro_ros.model.guards import guard
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par, Peak, RingMode
 from synchro_ros.model.phases import Phase
-from synchro_ros.model.state import E_IN, Force, N_STATE, T_RING, W_G, W_SR, X_FK, X_SL
+from synchro_ros.model.state import (E_IN, Force, N_STATE, T_RING, V_SL, W_G, W_SR, X_FK, X_SD,
+                                     X_SL)
 
 REACHED, INSTANT, CROSSED, NONFINITE, BAD_COMMAND = 0, 1, 2, 3, 4   # why a kernel stopped
 # Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
-_K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1 = range(12)
-N_SCRATCH = 12
+_K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1, _YS0, _YS1 = range(14)
+N_SCRATCH = 14
 
 
 @kernel
@@ -120,7 +122,68 @@ def _first_crossing(y0, h, guards, P, MU, M, C, F, A, S):
 
 
 @kernel
-def _after_substep(y, P, M, F, A, PK):
+def _bump_in(y0, h, P, MU, M, C, F, A, S):
+    """
+    Return the largest dog tooth axial force inside the substep of length ``h`` from ``y0``.
+
+    Golden-section search on the substep length, to 1e-3 of it: the force peaks either
+    smoothly or at a corner of the tooth (the contact passing from chamfer to flank
+    drops it), where the search closes on the value just before the corner.
+    """
+    k1, y_t = S[_YMID], S[_YHI]
+    rhs(y0, k1, P, MU, M, C, F, A)
+    lo, hi = 0.0, h
+    r = 0.5 * (math.sqrt(5.0) - 1.0)
+    best = 0.0
+    a, b = hi - r * (hi - lo), lo + r * (hi - lo)
+    fa = fb = 0.0
+    for i in range(2):
+        rk4(y0, a if i == 0 else b, k1, P, MU, M, C, F, A, S, y_t)
+        rhs(y_t, S[_DY], P, MU, M, C, F, A)
+        if i == 0:
+            fa = F[Force.GEAR_TOOTH_AXIAL_N]
+        else:
+            fb = F[Force.GEAR_TOOTH_AXIAL_N]
+    while hi - lo > 1e-3 * h:
+        if fa >= fb:
+            hi, b, fb = b, a, fa
+            a = hi - r * (hi - lo)
+            rk4(y0, a, k1, P, MU, M, C, F, A, S, y_t)
+            rhs(y_t, S[_DY], P, MU, M, C, F, A)
+            fa = F[Force.GEAR_TOOTH_AXIAL_N]
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + r * (hi - lo)
+            rk4(y0, b, k1, P, MU, M, C, F, A, S, y_t)
+            rhs(y_t, S[_DY], P, MU, M, C, F, A)
+            fb = F[Force.GEAR_TOOTH_AXIAL_N]
+        best = max(best, fa, fb)
+    return max(best, fa, fb)
+
+
+@kernel
+def _bump_peak(y, h, P, MU, M, C, F, A, PK, S):
+    """
+    Update the second-bump peak with the force at the substep end ``y``.
+
+    The force at the substep ends misses the peak between them: where the end before
+    this one is a local maximum and the highest yet, the peak is searched inside the
+    two substeps around it (from their start states, kept in ``S``).
+    """
+    f0, f1, f2 = PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], F[Force.GEAR_TOOTH_AXIAL_N]
+    h0 = PK[Peak.BUMP_LAST_H]
+    peak = max(PK[Peak.BUMP_N], f2)
+    if h0 > 0.0 and f1 > 0.0 and f1 >= f0 and f1 > f2 and f1 >= PK[Peak.BUMP_N]:
+        peak = max(peak, _bump_in(S[_YS0], h0, P, MU, M, C, F, A, S),
+                   _bump_in(S[_YS1], h, P, MU, M, C, F, A, S))
+        rhs(y, S[_DY], P, MU, M, C, F, A)   # F, A and the next first stage at y again
+    PK[Peak.BUMP_N] = peak
+    PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], PK[Peak.BUMP_LAST_H] = f1, f2, h
+    _copy(S[_YS0], S[_YS1])
+
+
+@kernel
+def _after_substep(y, h, P, MU, M, C, F, A, PK, S):
     """Update the shift's peaks, apply the quasi-static ring deflection; True if y moved."""
     phase = int(M[Mode.PHASE])
     if PK[Peak.TRACKING] != 0.0:
@@ -128,7 +191,7 @@ def _after_substep(y, P, M, F, A, PK):
             PK[Peak.SLEEVE_N] = max(PK[Peak.SLEEVE_N], F[Force.SLEEVE_FORCE_N])
             PK[Peak.KNOB_N] = max(PK[Peak.KNOB_N], F[Force.KNOB_FORCE_N])
         elif in_dog_contact(phase):
-            PK[Peak.BUMP_N] = max(PK[Peak.BUMP_N], F[Force.GEAR_TOOTH_AXIAL_N])
+            _bump_peak(y, h, P, MU, M, C, F, A, PK, S)
         PK[Peak.POWER_W] = max(PK[Peak.POWER_W], F[Force.FRICTION_POWER_W])
         PK[Peak.TEMP_MAX_K] = max(PK[Peak.TEMP_MAX_K], y[T_RING])
     k = P[Par.K_RING]
@@ -168,10 +231,33 @@ def dynamic_step(y, P, M, F):
         rate = P[Par.MU_SLOPE_MAX] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP] * j_inv
         if rate > 0.0:
             cap = 2.0 / rate
-    if ring_free and int(M[Mode.PHASE]) == Phase.PRESYNC:
-        torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
-        if torque > 0.0:
-            cap = min(cap, 0.5 * P[Par.JR] * abs(y[W_G] - y[W_SR]) / torque)
+    if int(M[Mode.PHASE]) == Phase.PRESYNC:
+        if ring_free:
+            torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
+            if torque > 0.0:
+                cap = min(cap, 0.5 * P[Par.JR] * abs(y[W_G] - y[W_SR]) / torque)
+        # The detent friction's regularisation (tanh(v/0.02 m/s)) is a stiff damper on
+        # a sleeve that the detent holds near rest: resolve it there.
+        th = math.tanh(y[V_SL] / SMOOTH_SPEED_M_S)
+        t_fwd = math.tan(P[Par.ATAN_GAMMA] + P[Par.ATAN_MU_DETENT])
+        slope = max(P[Par.ATAN_MU_DETENT] * (1.0 + t_fwd * t_fwd), P[Par.MU_DETENT])
+        damp = F[Force.DETENT_SPRING_N] * slope * (1.0 - th * th) / SMOOTH_SPEED_M_S
+        if damp > 0.0:
+            cap = min(cap, 2.0 * P[Par.M_SLEEVE] / damp)
+        if M[Mode.RELEASED] == 0.0:
+            # The rounded bottom of the detent notch is stiff within a few roundings of
+            # the seat; a sleeve moving or driven towards the seat does not step over it.
+            side = notch_side(y)
+            k = F[Force.DETENT_SPRING_N] * P[Par.TAN_GAMMA] * (1.0 - side * side) / NOTCH_ROUND_M
+            if k > 0.0:
+                cap = min(cap, 2.0 * math.sqrt(P[Par.M_SLEEVE] / k))
+            gap, v = y[X_SL] - y[X_SD], y[V_SL]
+            a = (F[Force.SLEEVE_FORCE_N] - F[Force.DETENT_AXIAL_N]) / P[Par.M_SLEEVE]
+            reach = abs(gap) + NOTCH_ROUND_M
+            if gap * v < 0.0:
+                cap = min(cap, reach / abs(v))
+            if gap * a < 0.0:
+                cap = min(cap, math.sqrt(2.0 * reach / abs(a)))
     return max(cap, MIN_STEP_S)
 
 
@@ -188,6 +274,10 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
     k1 = S[_K1]
     settled = False
     substeps = 0
+    for i in range(N_STATE):
+        if y[i] != S[_Y1, i]:
+            PK[Peak.BUMP_LAST_H] = 0.0   # a handler moved the state: no force history
+            break
     while t_end - t > 1e-12:
         phase = int(M[Mode.PHASE])
         row = table[phase]
@@ -203,6 +293,8 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
         else:
             _copy(k1, S[_DY])
         contact = in_dog_contact(phase)
+        if contact:
+            _copy(S[_YS1], y)   # the substep's start, for the second-bump peak
         h = min(t_end - t, h_contact if contact else h_smooth, dynamic_step(y, P, M, F))
         rk4(y, h, k1, P, MU, M, C, F, A, S, S[_Y1])
         hit, h = _first_crossing(y, h, guards, P, MU, M, C, F, A, S)
@@ -211,7 +303,7 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
         _copy(y, S[_Y1])
         t += h
         substeps += 1
-        moved = _after_substep(y, P, M, F, A, PK)
+        moved = _after_substep(y, h, P, MU, M, C, F, A, PK, S)
         if hit >= 0:
             return CROSSED, hit, t, substeps
         for i in range(N_STATE):
