@@ -70,13 +70,18 @@ def test_same_runs_and_summary_on_any_engine_even_when_a_worker_dies(
 def test_chunking_does_not_change_a_run():
     pr = load_preset('passenger_car')
     base = batch_runs.BaseRun(pr.params, pr.initial, pr.knob_force_n)
-    specs = batch_runs.montecarlo_specs(base, 7, 2, {'force': 0.1})
+    draws = batch_runs.MonteCarloDraws(base, 7, 2, {'force': 0.1,
+                                                    'model.cone.friction_coefficient': 0.2})
+    specs = list(draws)
     whole = batch_runs.run_many(specs)
     for size in (1, 3, 7):
         got = []
         stats = parallel.run_batch(specs, 7, batch_runs.RunOptions(),
                                    lambda s, c, r: got.extend(r), size=size)
         assert got == whole and stats.runs_done == 7
+    # A run's draws depend only on the seed and its index, not on the runs before it.
+    assert [draws.slice(i, i + 1).draw().specs[0] for i in (6, 2, 0)] == \
+        [specs[6], specs[2], specs[0]]
 
 
 def _default_sigint():
@@ -194,7 +199,7 @@ def test_readme_montecarlo_example_redraws_instead_of_aborting(capsys, tmp_path,
     assert len(rows) == 60
     match = re.search(r'redrawn draws \(refused by the model\): '
                       r'model\.cone\.friction_coefficient (\d+)', out)
-    assert match and int(match.group(1)) >= 1, out   # run 4 drew mu above static mu
+    assert match and int(match.group(1)) >= 1, out   # run 17 drew mu above static mu
     static = load_preset('passenger_car').params.cone.static_friction_coefficient
     assert all(float(r['model.cone.friction_coefficient']) <= static for r in rows)
 
@@ -226,9 +231,9 @@ def test_redraw_and_clip_counts(monkeypatch):
 
 
 def test_redraw_counts_in_the_json_summary(capsys):
-    rc, out, err = _main(capsys, 'montecarlo', '--runs', '30', '--seed', '3', '--vary',
+    rc, out, err = _main(capsys, 'montecarlo', '--runs', '30', '--seed', '0', '--vary',
                          'model.cone.friction_coefficient=0.1', '--json')
     assert rc == 0, err
     summary = json.loads(out)['summary']
-    assert summary['redrawn'] == {'model.cone.friction_coefficient': 1}
+    assert summary['redrawn'] == {'model.cone.friction_coefficient': 1}   # run 17's draw
     assert summary['clipped'] == {}

@@ -10,7 +10,7 @@ No matplotlib here: the module is pure (numpy and the model).
 
 from dataclasses import dataclass, field
 import math
-from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -208,17 +208,80 @@ def check_vary(key: str, rel: float) -> None:
         raise ConfigError(f'--vary {key}={rel}: the relative sigma must be in [0, 0.5]')
 
 
+@dataclass(frozen=True)
+class Drawn:
+    """Runs drawn for a batch: their specs and, per run index, the refused draws per key."""
+
+    specs: List[RunSpec]
+    redrawn: Dict[int, Dict[str, int]] = field(default_factory=dict)
+    clipped: Dict[int, Dict[str, int]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class MonteCarloSlice:
+    """
+    Runs ``start`` to ``stop - 1`` of a Monte Carlo batch, drawn where they run.
+
+    Run ``i`` draws from its own generator, ``numpy.random.default_rng(
+    SeedSequence(seed, spawn_key=(i,)))`` (child ``i`` of ``SeedSequence(seed).spawn``), so
+    its draws depend only on the seed and ``i``: any slicing gives the same runs.
+    """
+
+    base: BaseRun
+    seed: int
+    vary: Tuple[Tuple[str, float], ...]
+    start: int
+    stop: int
+
+    def draw(self) -> Drawn:
+        """Return the runs of this slice, in order."""
+        out = Drawn([])
+        for i in range(self.start, self.stop):
+            out.specs.append(self._run(i, out))
+        return out
+
+    def _run(self, i: int, out: Drawn) -> RunSpec:
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(i,)))
+        base = self.base
+        fraction = float(rng.uniform())
+        run = base
+        inputs: Dict[str, Any] = {}
+        for key, rel in self.vary:
+            value, fields_ = self._value(i, rng, run, key, rel, out)
+            run = BaseRun(fields_['params'], fields_['initial'], fields_['knob_force_n'],
+                          base.mesh_angle_rad, base.seed)
+            inputs[key] = value
+        mesh = base.mesh_angle_rad
+        if mesh_angle.given(mesh) is None:
+            mesh = fraction * dog_pitch_rad(run.params)
+        mesh = _mesh(run, run.params, mesh)
+        return RunSpec(run.params, run.initial, run.knob_force_n, mesh, inputs)
+
+    def _value(self, i: int, rng: Any, run: BaseRun, key: str, rel: float,
+               out: Drawn) -> Any:
+        nominal = _base_value(self.base, key)
+        for attempt in range(MAX_REDRAWS):
+            value = nominal * (1.0 + rel * float(rng.standard_normal()))
+            try:
+                return value, apply_value(run, key, value)
+            except ConfigError:
+                counts = out.redrawn.setdefault(i, {})
+                counts[key] = counts.get(key, 0) + 1
+        out.clipped.setdefault(i, {})[key] = 1
+        return nominal, apply_value(run, key, nominal)
+
+
 class MonteCarloDraws:
     """
-    The runs of a Monte Carlo batch, drawn lazily in run order (an iterable of RunSpec).
+    The runs of a Monte Carlo batch (an iterable of RunSpec, drawn lazily in slices).
 
-    Per run, in this order from ``numpy.random.default_rng(seed)``: a uniform fraction
-    of the dog pitch (the mesh angle, unless ``base`` fixes it), then for each ``vary``
-    key in sorted order a factor ``1 + rel * N(0, 1)`` on its base value. A drawn value
-    the model refuses (out of range, or against another parameter: a kinetic friction
-    coefficient above the static one) is drawn again, up to MAX_REDRAWS times, then
-    clipped to its base value; ``redrawn`` and ``clipped`` count them per run index
-    (run -> key -> count). Every run's draws depend only on the seed and its index.
+    Per run, in this order from its own generator (:class:`MonteCarloSlice`): a uniform
+    fraction of the dog pitch (the mesh angle, unless ``base`` fixes it), then for each
+    ``vary`` key in sorted order a factor ``1 + rel * N(0, 1)`` on its base value. A
+    drawn value the model refuses (out of range, or against another parameter: a kinetic
+    friction coefficient above the static one) is drawn again, up to MAX_REDRAWS times,
+    then clipped to its base value; iterating fills ``redrawn`` and ``clipped`` (run ->
+    key -> count). Batch engines draw slices where the runs are simulated (:meth:`slice`).
 
     :raises ConfigError: for a bad key or sigma, or fewer than one run
     """
@@ -227,9 +290,12 @@ class MonteCarloDraws:
                  vary: Mapping[str, float] = None) -> None:
         if runs < 1:
             raise ConfigError(f'--runs = {runs} must be at least 1')
-        self.vary = dict(vary or {})
-        for key, rel in self.vary.items():
+        vary = dict(vary or {})
+        for key, rel in vary.items():
             check_vary(key, rel)
+        if seed < 0:
+            raise ConfigError(f'--seed = {seed} must not be negative')
+        self.vary = tuple(sorted(vary.items()))
         self.base, self.runs, self.seed = base, runs, seed
         self.redrawn: Dict[int, Dict[str, int]] = {}
         self.clipped: Dict[int, Dict[str, int]] = {}
@@ -238,38 +304,19 @@ class MonteCarloDraws:
         """Return the number of runs."""
         return self.runs
 
+    def slice(self, start: int, stop: int) -> MonteCarloSlice:
+        """Return runs ``start`` to ``stop - 1``, to draw (anywhere) with ``draw()``."""
+        return MonteCarloSlice(self.base, self.seed, self.vary, start, min(stop, self.runs))
+
     def __iter__(self) -> Iterator[RunSpec]:
         """Yield the runs in order (drawing them; the counts restart)."""
         self.redrawn.clear()
         self.clipped.clear()
-        rng = np.random.default_rng(self.seed)
-        base = self.base
-        for i in range(self.runs):
-            fraction = float(rng.uniform())
-            run = base
-            inputs: Dict[str, Any] = {}
-            for key in sorted(self.vary):
-                value, fields_ = self._draw(i, rng, run, key)
-                run = BaseRun(fields_['params'], fields_['initial'], fields_['knob_force_n'],
-                              base.mesh_angle_rad, base.seed)
-                inputs[key] = value
-            mesh = base.mesh_angle_rad
-            if mesh_angle.given(mesh) is None:
-                mesh = fraction * dog_pitch_rad(run.params)
-            mesh = _mesh(run, run.params, mesh)
-            yield RunSpec(run.params, run.initial, run.knob_force_n, mesh, inputs)
-
-    def _draw(self, i: int, rng: Any, run: BaseRun, key: str) -> Any:
-        nominal = _base_value(self.base, key)
-        for attempt in range(MAX_REDRAWS):
-            value = nominal * (1.0 + self.vary[key] * float(rng.standard_normal()))
-            try:
-                return value, apply_value(run, key, value)
-            except ConfigError:
-                counts = self.redrawn.setdefault(i, {})
-                counts[key] = counts.get(key, 0) + 1
-        self.clipped.setdefault(i, {})[key] = 1
-        return nominal, apply_value(run, key, nominal)
+        for start in range(0, self.runs, 100):
+            drawn = self.slice(start, start + 100).draw()
+            self.redrawn.update(drawn.redrawn)
+            self.clipped.update(drawn.clipped)
+            yield from drawn.specs
 
 
 def montecarlo_specs(base: BaseRun, runs: int, seed: int,
