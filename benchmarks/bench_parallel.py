@@ -3,14 +3,22 @@ Batches on several processes: shifts per second, start-up, overhead per chunk, R
 
 On this process, on 2 local workers and on a Dask LocalCluster of 2 workers.
 
-    python benchmarks/bench_parallel.py [--runs 4000] [--rss-runs 100000] [--no-dask]
+    python benchmarks/bench_parallel.py [--runs 3000] [--repeats 3] [--vary KEY=REL ...]
+                                        [--rss-runs 100000] [--no-dask]
 
-Each engine is started (and its workers warmed) before its batch is timed; the start-up
-is printed on its own. Ratios are against this process running the same Monte Carlo
-batch (passenger car, default shift, a uniform mesh angle per run). The overhead per
-chunk is the time of one-run chunks beyond the runs themselves. Peak RSS is that of
-each worker process and of this process after ``--rss-runs`` runs through the
-incremental outputs (Collector). Prints the load average: the machine may be shared.
+Each engine is started (and its workers warmed) before any batch is timed; the start-up
+is printed on its own. The batches are the Monte Carlo batch of ``synchro_sim
+montecarlo`` (passenger car, default shift, a uniform mesh angle per run, ``--vary``
+scatters, default force=0.05; try model.cone.friction_coefficient=0.1: each run's
+parameters are then drawn and validated where it runs) into the incremental outputs
+(Collector), as the command line does. The three engines run one after the other in
+each of ``--repeats`` rounds, each round printed with the load average before it (the
+machine may be shared: compare ratios within a round, quote their range). The overhead
+per chunk is the time of one-run chunks beyond the runs themselves. The CPU time this
+process spends per run (drawing, sending, collecting; with the LocalCluster also its
+scheduler) depends less on the load: it is what the workers lose of the 2 cores. Peak
+RSS is that of each worker process and of this process, before and after
+``--rss-runs`` runs.
 """
 
 import argparse
@@ -23,27 +31,41 @@ from synchro_ros.studies import batch_runs, parallel
 from synchro_ros.studies.batch_output import Collector
 
 
-def _specs(runs):
+def _specs(runs, vary):
     pr = load_preset('passenger_car')
     base = batch_runs.BaseRun(pr.params, pr.initial, pr.knob_force_n)
-    return batch_runs.MonteCarloDraws(base, runs, 7, {'force': 0.05})
+    return batch_runs.MonteCarloDraws(base, runs, 7, vary)
 
 
-def _rate(engine, runs, size=None):
-    done = []
-    start = time.perf_counter()
-    parallel.run_batch(_specs(runs), runs, batch_runs.RunOptions(),
-                       lambda s, c, r: done.append(len(r)), engine, size=size)
+def _cpu_s():
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _rate(engine, runs, vary, size=None, cpu=None):
+    """Return shifts/s and seconds; append this process's CPU per run [us] to ``cpu``."""
+    collector = Collector()
+    start, cpu_start = time.perf_counter(), _cpu_s()
+    parallel.run_batch(_specs(runs, vary), batch_runs.RunOptions(),
+                       lambda chunk: collector.add_block(chunk.records), engine, size=size,
+                       want='records')
     elapsed = time.perf_counter() - start
-    assert sum(done) == runs
+    if cpu is not None:
+        cpu.append((_cpu_s() - cpu_start) / runs * 1e6)
+    assert collector.summary()['runs'] == runs
+    collector.close()
     return runs / elapsed, elapsed
 
 
-def _started(make):
+def _started(make, vary):
     start = time.perf_counter()
     engine = make()
-    _rate(engine, 4 * getattr(engine, 'workers', 1))      # every worker warm
+    _rate(engine, 4 * getattr(engine, 'workers', 1), vary)      # every worker warm
     return engine, time.perf_counter() - start
+
+
+def _load():
+    return f'load {os.getloadavg()[0]:.2f}'
 
 
 def _timed(specs):
@@ -52,20 +74,14 @@ def _timed(specs):
     return time.perf_counter() - start
 
 
-def _free_cores(pool, runs=500):
+def _free_cores(pool, vary, runs=500):
     """Print one chunk's time alone and on both workers at once (2 free cores: equal)."""
-    specs = list(_specs(runs))
+    specs = list(_specs(runs, vary))
     alone = pool._pool.submit(_timed, specs).result()
     both = [f.result() for f in [pool._pool.submit(_timed, specs) for _ in range(2)]]
-    print(f'cores check       : {runs} runs take {alone:.2f} s on one worker alone, '
+    print(f'cores check ({_load()}): {runs} runs take {alone:.2f} s on one worker alone, '
           + ' and '.join(f'{t:.2f}' for t in both) + ' s on both at once '
           f'({2 * alone / max(both):.2f} of 2 cores free for us)')
-
-
-def _worker_rss(engine):
-    """Return {pid: peak RSS [MiB]} of the workers of a LocalPool."""
-    futs = [engine._pool.submit(_own_rss) for _ in range(8 * engine.workers)]
-    return dict(f.result() for f in futs)
 
 
 def _own_rss():
@@ -73,54 +89,86 @@ def _own_rss():
     return os.getpid(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _worker_rss(engine):
+    """Return the peak RSS [MiB] of each worker (pool or Dask), sorted."""
+    if isinstance(engine, parallel.LocalPool):
+        futs = [engine._pool.submit(_own_rss) for _ in range(8 * engine.workers)]
+        return sorted(dict(f.result() for f in futs).values())
+    return sorted(rss for _, rss in engine.client.run(_own_rss).values())
+
+
+def _mib(values):
+    return ', '.join(f'{v:.0f}' for v in values) + ' MiB'
+
+
+def _overhead(name, engine, rate, vary, runs=400):
+    _, elapsed = _rate(engine, runs, vary, size=1)
+    per_chunk = elapsed / runs * engine.workers - engine.workers / rate
+    print(f'overhead per chunk, {name} ({_load()}): {per_chunk * 1e3:.2f} ms '
+          f'({runs} one-run chunks: {elapsed:.2f} s)')
+
+
+def _rounds(args, vary, engines):
+    ratios = {name: [] for name in engines}
+    cpu = {name: [] for name in engines}
+    rates = {}
+    for rnd in range(args.repeats):
+        line = f'round {rnd + 1} ({_load()}): '
+        one, _ = _rate(None, args.runs, vary)
+        line += f'this process {one:.0f}'
+        for name, engine in engines.items():
+            rates[name], _ = _rate(engine, args.runs, vary, cpu=cpu[name])
+            ratios[name].append(rates[name] / one)
+            line += f', {name} {rates[name]:.0f} ({rates[name] / one:.2f}x)'
+        print(line + ' shifts/s')
+    for name, values in ratios.items():
+        print(f'{name}: {min(values):.2f}x to {max(values):.2f}x this process over '
+              f'{len(values)} rounds; CPU of this process {min(cpu[name]):.0f} to '
+              f'{max(cpu[name]):.0f} us per run')
+    return rates
+
+
+def _long_batch(pool, runs, vary):
+    print(f'peak RSS per worker before the long batch: {_mib(_worker_rss(pool))}, '
+          f'this process {_mib([resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024])}')
+    load = _load()
+    rate, elapsed = _rate(pool, runs, vary)
+    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(f'{runs} runs on 2 workers ({load} before): {elapsed:.1f} s ({rate:.0f} shifts/s); '
+          f'peak RSS per worker {_mib(_worker_rss(pool))}, this process {me:.0f} MiB')
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
-    ap.add_argument('--runs', type=int, default=4000)
+    ap.add_argument('--runs', type=int, default=3000)
+    ap.add_argument('--repeats', type=int, default=3)
+    ap.add_argument('--vary', action='append', default=[], metavar='KEY=REL')
     ap.add_argument('--rss-runs', type=int, default=100000)
     ap.add_argument('--no-dask', action='store_true')
     args = ap.parse_args()
-    print(f'load average before: {os.getloadavg()[0]:.2f} (cores: {os.cpu_count()})')
-    _rate(None, 50)
-    one, t_one = _rate(None, args.runs)
-    print(f'this process      : {one:8.0f} shifts/s ({args.runs} runs, {t_one:.2f} s)')
-    pool, start_s = _started(lambda: parallel.LocalPool(2))
-    two, t_two = _rate(pool, args.runs)
-    print(f'2 local workers   : {two:8.0f} shifts/s ({t_two:.2f} s)  {two / one:.2f}x  '
-          f'(start-up {start_s:.2f} s: pool and numba cache in each worker)')
-    _free_cores(pool)
-    small, t_small = _rate(pool, 400, size=1)
-    per_run = 2.0 / two
-    print(f'overhead per chunk: {(t_small / 400 * 2 - per_run) * 1e3:.2f} ms '
-          f'(400 one-run chunks on 2 workers: {t_small:.2f} s)')
+    vary = {k: float(v) for k, v in (item.split('=') for item in args.vary or ['force=0.05'])}
+    print(f'{_load()} (cores: {os.cpu_count()}); vary {vary}; {args.runs} runs per batch')
+    _rate(None, 50, vary)
+    engines = {}
+    pool, start_s = _started(lambda: parallel.LocalPool(2), vary)
+    print(f'start-up: 2 local workers {start_s:.2f} s', end='')
+    engines['2 workers'] = pool
     if not args.no_dask:
         from synchro_ros.studies.dask_engine import DaskEngine
-        cluster, start_s = _started(lambda: DaskEngine('local', 2))
-        rate, t_d = _rate(cluster, args.runs)
-        print(f'LocalCluster of 2 : {rate:8.0f} shifts/s ({t_d:.2f} s)  {rate / one:.2f}x  '
-              f'(start-up {start_s:.2f} s)')
-        small, t_small = _rate(cluster, 400, size=1)
-        print(f'overhead per chunk: {(t_small / 400 * 2 - 2.0 / rate) * 1e3:.2f} ms '
-              f'(Dask, 400 one-run chunks: {t_small:.2f} s)')
-        cluster.close()
-    before = _worker_rss(pool)
-    print('peak RSS per worker before the long batch: '
-          + ', '.join(f'{v:.0f}' for v in sorted(before.values())) + ' MiB, this process '
-          f'{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0:.0f} MiB')
-    collector = Collector()
-    start = time.perf_counter()
-    parallel.run_batch(_specs(args.rss_runs), args.rss_runs, batch_runs.RunOptions(),
-                       collector.add, pool)
-    elapsed = time.perf_counter() - start
-    summary = collector.summary()
-    rss = _worker_rss(pool)
+        engines['LocalCluster of 2'], start_s = _started(lambda: DaskEngine('local', 2), vary)
+        print(f', LocalCluster of 2 {start_s:.2f} s', end='')
+    print(' (processes and the numba cache in each worker)')
+    rates = _rounds(args, vary, engines)
+    for name, engine in engines.items():
+        _overhead(name, engine, rates[name], vary)
+    _free_cores(pool, vary)
+    if 'LocalCluster of 2' in engines:
+        print(f'peak RSS per Dask worker: {_mib(_worker_rss(engines["LocalCluster of 2"]))}')
+        engines.pop('LocalCluster of 2').close()
+    if args.rss_runs:
+        _long_batch(pool, args.rss_runs, vary)
     pool.close()
-    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    print(f'{args.rss_runs} runs on 2 workers: {elapsed:.1f} s '
-          f'({args.rss_runs / elapsed:.0f} shifts/s), summary of {summary["runs"]} runs; '
-          'peak RSS per worker ' + ', '.join(f'{v:.0f}' for v in sorted(rss.values()))
-          + f' MiB, this process {me:.0f} MiB')
-    collector.close()
-    print(f'load average after: {os.getloadavg()[0]:.2f}')
+    print(f'{_load()} after')
 
 
 if __name__ == '__main__':

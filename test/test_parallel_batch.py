@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import pickle
 import pty
 import re
 import select
@@ -75,13 +76,22 @@ def test_chunking_does_not_change_a_run():
     specs = list(draws)
     whole = batch_runs.run_many(specs)
     for size in (1, 3, 7):
-        got = []
-        stats = parallel.run_batch(specs, 7, batch_runs.RunOptions(),
-                                   lambda s, c, r: got.extend(r), size=size)
-        assert got == whole and stats.runs_done == 7
+        for runs in (specs, draws):               # given runs, or drawn chunk by chunk
+            got = []
+            stats = parallel.run_batch(runs, batch_runs.RunOptions(),
+                                       lambda chunk: got.extend(chunk.reports), size=size)
+            assert got == whole and stats.runs_done == 7
     # A run's draws depend only on the seed and its index, not on the runs before it.
     assert [draws.slice(i, i + 1).draw().specs[0] for i in (6, 2, 0)] == \
         [specs[6], specs[2], specs[0]]
+
+
+def test_a_worker_is_sent_the_seed_and_a_run_range_not_the_runs():
+    pr = load_preset('passenger_car')
+    base = batch_runs.BaseRun(pr.params, pr.initial, pr.knob_force_n)
+    draws = batch_runs.MonteCarloDraws(base, 10 ** 5, 5, {'model.cone.friction_coefficient': 0.1})
+    small, large = (len(pickle.dumps(draws.slice(0, n))) for n in (1, 1000))
+    assert large - small < 8 and large < 4000   # a few kB, whatever the run count
 
 
 def _default_sigint():
@@ -230,9 +240,10 @@ def test_redraw_and_clip_counts(monkeypatch):
     assert all(specs[i].params.cone.friction_coefficient == nominal for i in clipped)
 
 
-def test_redraw_counts_in_the_json_summary(capsys):
+@pytest.mark.parametrize('engine', [[], ['--workers', '2']])
+def test_redraw_counts_in_the_json_summary(engine, capsys):
     rc, out, err = _main(capsys, 'montecarlo', '--runs', '30', '--seed', '0', '--vary',
-                         'model.cone.friction_coefficient=0.1', '--json')
+                         'model.cone.friction_coefficient=0.1', '--json', *engine)
     assert rc == 0, err
     summary = json.loads(out)['summary']
     assert summary['redrawn'] == {'model.cone.friction_coefficient': 1}   # run 17's draw

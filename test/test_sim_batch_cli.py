@@ -189,6 +189,7 @@ def test_sigint_stops_a_real_run(tmp_path):
     (['montecarlo', '--runs', '2', '--vary', 'model.cone.count=0.1'], 'only real-valued'),
     (['montecarlo', '--runs', '2', '--vary', 'force'], "--vary 'force' is not KEY=REL"),
     (['montecarlo', '--runs', '2', '--vary', 'force=0.9'], 'relative sigma must be in'),
+    (['montecarlo', '--runs', '2', '--seed', '-1'], '--seed = -1 must not be negative'),
 ])
 def test_bad_batch_input_is_one_line_and_exit_2(args, needle, capsys):
     with pytest.raises(SystemExit) if needle.startswith('the following') else _noop():

@@ -17,6 +17,7 @@ from synchro_ros.cli.args import add_engine_options, add_shift_options, check_bu
     shift_setup
 from synchro_ros.errors import ConfigError, SynchroError
 from synchro_ros.studies import batch_runs, parallel
+from synchro_ros.studies.batch_chunks import Chunk
 from synchro_ros.studies.batch_output import Collector
 from synchro_ros.studies.batch_runs import BaseRun, BatchInterrupted, RunOptions
 
@@ -135,22 +136,24 @@ def format_summary(summary: Dict[str, Any]) -> str:
     return '\n'.join(lines)
 
 
-def _redraw_counts(specs: Any, collector: Collector) -> None:
-    """Put the refused draws of the runs that finished into the summary."""
-    if not isinstance(specs, batch_runs.MonteCarloDraws) or not specs.vary:
-        return
-    for name, per_run in (('redrawn', specs.redrawn), ('clipped', specs.clipped)):
-        counts: Dict[str, int] = {}
-        for run, keys in per_run.items():
-            if collector.has_run(run):
-                for key, n in keys.items():
-                    counts[key] = counts.get(key, 0) + n
-        collector.extra[name] = dict(sorted(counts.items()))
+def _sink(specs: Any, collector: Collector) -> Any:
+    """Return the sink of the chunks: the records, and the refused draws (Monte Carlo)."""
+    counted = isinstance(specs, batch_runs.MonteCarloDraws) and bool(specs.vary)
+    if counted:
+        collector.extra.update(redrawn={}, clipped={})
+
+    def sink(chunk: Chunk) -> None:
+        collector.add_block(chunk.records)
+        for name in ('redrawn', 'clipped') if counted else ():
+            totals = dict(collector.extra[name])
+            for key, n in getattr(chunk, name).items():
+                totals[key] = totals.get(key, 0) + n
+            collector.extra[name] = dict(sorted(totals.items()))
+    return sink
 
 
 def _emit(command: str, args: argparse.Namespace, total: int, collector: Collector,
           interrupted: bool) -> None:
-    _redraw_counts(args.specs, collector)
     if args.csv:
         collector.write_csv(args.csv)
     if command == 'sweep' and args.plot and collector.runs:
@@ -175,8 +178,8 @@ def _execute(prog: str, args: argparse.Namespace, specs: Sequence[batch_runs.Run
         print(f'{prog}: {text}', file=sys.stderr)
     try:
         engine = parallel.make_engine(args.workers, args.dask)
-        stats = parallel.run_batch(specs, len(specs), _options(args), collector.add,
-                                   engine, progress=bar, notice=notice)
+        stats = parallel.run_batch(specs, _options(args), _sink(specs, collector), engine,
+                                   progress=bar, notice=notice, want='records')
     except BatchInterrupted:
         bar.close()
         return 130

@@ -12,14 +12,14 @@ No matplotlib here: the module is pure (numpy and the model).
 """
 
 from array import array
-import bisect
 import csv
+from dataclasses import dataclass
 import json
 import math
 import pickle
 import tempfile
 import time
-from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, TextIO
+from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, TextIO, Tuple
 
 import numpy as np
 
@@ -129,6 +129,45 @@ def to_json(recs: Sequence[Mapping[str, Any]], summary: Mapping[str, Any],
     return _dumps(doc)
 
 
+@dataclass(frozen=True)
+class RecordBlock:
+    """
+    Records of consecutive runs encoded for :meth:`Collector.add_block` (compact to send).
+
+    ``keys`` in order of first appearance, ``values`` the float64 bytes of each numeric
+    key (the runs that have it, in order), ``pickled`` the records one pickle after another.
+    """
+
+    runs: int
+    keys: Tuple[str, ...]
+    values: Dict[str, bytes]
+    statuses: Dict[str, int]
+    situations: Dict[str, int]
+    pickled: bytes = b''
+
+
+def encode_records(recs: Sequence[Mapping[str, Any]], pickled: bool = True) -> RecordBlock:
+    """Return ``recs`` as a :class:`RecordBlock` (``pickled``: with the records too)."""
+    seen: Dict[str, None] = {}
+    values: Dict[str, array] = {}
+    statuses: Dict[str, int] = {}
+    situations: Dict[str, int] = {}
+    for rec in recs:
+        status = rec['status']
+        statuses[status] = statuses.get(status, 0) + 1
+        if 'mesh_situation' in rec:
+            sit = rec['mesh_situation']
+            situations[sit] = situations.get(sit, 0) + 1
+        for key, value in rec.items():
+            seen.setdefault(key, None)
+            if key != 'run' and _numeric(value):
+                values.setdefault(key, array('d')).append(float(value))
+    data = b''.join(pickle.dumps(rec, protocol=pickle.HIGHEST_PROTOCOL) for rec in recs) \
+        if pickled else b''
+    return RecordBlock(len(recs), tuple(seen), {k: v.tobytes() for k, v in values.items()},
+                       statuses, situations, data)
+
+
 class Collector:
     """
     The outputs of a batch, fed chunk by chunk in run order (gaps allowed).
@@ -144,40 +183,28 @@ class Collector:
         self.situations: Dict[str, int] = {}
         self.runs = 0
         self.extra: Dict[str, Any] = {}
-        self._starts: List[int] = []   # merged ranges [start, end) of the runs added
-        self._ends: List[int] = []
 
     def add(self, start: int, specs: Sequence[Any], reports: Sequence[Report]) -> None:
         """Add the reports of runs ``start``, ``start + 1``, ... of ``specs``."""
-        self.add_records(records(specs, reports, start))
-        end = start + len(reports)
-        if self._ends and self._ends[-1] == start:
-            self._ends[-1] = end
-        elif end > start:
-            self._starts.append(start)
-            self._ends.append(end)
-
-    def has_run(self, run: int) -> bool:
-        """Tell whether run ``run`` was added (by :meth:`add`)."""
-        i = bisect.bisect_right(self._starts, run) - 1
-        return i >= 0 and run < self._ends[i]
+        self.add_block(encode_records(records(specs, reports, start), self._spool is not None))
 
     def add_records(self, recs: Sequence[Mapping[str, Any]]) -> None:
         """Add finished records (as :func:`records` makes them)."""
-        for rec in recs:
-            self.runs += 1
-            status = rec['status']
-            self.statuses[status] = self.statuses.get(status, 0) + 1
-            if 'mesh_situation' in rec:
-                sit = rec['mesh_situation']
-                self.situations[sit] = self.situations.get(sit, 0) + 1
-            for key, value in rec.items():
-                if key not in self._seen:
-                    self._seen[key] = None
-                if key != 'run' and _numeric(value):
-                    self._values.setdefault(key, array('d')).append(float(value))
-            if self._spool is not None:
-                pickle.dump(rec, self._spool, protocol=pickle.HIGHEST_PROTOCOL)
+        self.add_block(encode_records(recs, self._spool is not None))
+
+    def add_block(self, block: 'RecordBlock') -> None:
+        """Add records encoded by :func:`encode_records` (in a worker), as add_records."""
+        self.runs += block.runs
+        for counts, more in ((self.statuses, block.statuses),
+                             (self.situations, block.situations)):
+            for key, n in more.items():
+                counts[key] = counts.get(key, 0) + n
+        for key in block.keys:
+            self._seen.setdefault(key, None)
+        for key, values in block.values.items():
+            self._values.setdefault(key, array('d')).frombytes(values)
+        if self._spool is not None:
+            self._spool.write(block.pickled)
 
     def columns(self) -> List[str]:
         """Return the CSV columns of the records so far."""

@@ -12,14 +12,23 @@ import os
 import re
 import signal
 import threading
-from typing import Any, Iterable, List, Optional, Sequence
+from typing import Any, Iterable, List, Optional
 
 from synchro_ros.errors import ConfigError
-from synchro_ros.studies.batch_runs import RunOptions, RunSpec
+from synchro_ros.studies.batch_chunks import run_part
+from synchro_ros.studies.batch_runs import RunOptions
 from synchro_ros.studies.parallel import (CONNECT_TIMEOUT_S, INSTALL_HINT, KILL_HOOK,
-                                          parse_workers, run_chunk)
+                                          parse_workers)
 
 ADDRESS = re.compile(r'^(tcp|tls|inproc|ucx)://[^\s/]+$')
+# Less housekeeping on the cores the runs need (this process and LocalCluster workers):
+# no statistical profiler in the workers, no work stealing (a few chunks in flight per
+# worker), slower event-loop, system and memory monitors. Not a result changes.
+QUIET = {'distributed.worker.profile.enabled': False,
+         'distributed.scheduler.work-stealing': False,
+         'distributed.admin.tick.interval': '200ms',
+         'distributed.admin.system-monitor.interval': '2s',
+         'distributed.worker.memory.monitor-interval': '1s'}
 
 
 def _import() -> Any:
@@ -57,6 +66,7 @@ class DaskEngine:
     """Chunks as tasks of a dask.distributed client (``address``: a scheduler or local)."""
 
     shared_failure = False   # a dead worker loses only the tasks it held
+    chunk_runs = (50, 1000)  # runs per chunk (smallest, largest): a task costs a few ms
 
     def __init__(self, address: str, workers: Optional[int] = None) -> None:
         dask, distributed = _import()
@@ -73,7 +83,8 @@ class DaskEngine:
                workers: Optional[int]) -> None:
         # A task whose worker dies is reported to us at once; we run it again once.
         with dask.config.set({'distributed.scheduler.allowed-failures': 0,
-                              'distributed.comm.timeouts.connect': f'{CONNECT_TIMEOUT_S}s'}):
+                              'distributed.comm.timeouts.connect': f'{CONNECT_TIMEOUT_S}s',
+                              **QUIET}):
             if address == 'local':
                 self._cluster = _local_cluster(distributed, workers)
                 address = self._cluster.scheduler_address
@@ -94,9 +105,9 @@ class DaskEngine:
             raise ConfigError(f'the workers of {address} cannot import synchro_ros '
                               f'({err}): install it there, the same version') from None
 
-    def submit(self, start: int, specs: Sequence[RunSpec], options: RunOptions) -> Any:
-        """Start one chunk; return its future."""
-        return self.client.submit(run_chunk, start, specs, options,
+    def submit(self, part: Any, options: RunOptions, want: str) -> Any:
+        """Start one chunk (a slice of the batch); return its future."""
+        return self.client.submit(run_part, part, options, want,
                                   os.environ.get(KILL_HOOK), pure=False)
 
     def wait(self, futures: Iterable[Any], timeout_s: float) -> List[Any]:

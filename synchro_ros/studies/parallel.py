@@ -1,12 +1,14 @@
 """
 Batches on several processes: chunks of runs on a local process pool or a Dask cluster.
 
-:func:`run_batch` cuts the runs (any iterable of :class:`RunSpec`, drawn lazily) into
-chunks, has an engine run each chunk with :func:`batch_runs.run_many` (the
-single-process batch), and hands the reports back to ``sink(start, specs, reports)`` in
-run order as the chunks finish. Every run is simulated from its own spec only, and the
-specs are drawn in this process in run order, so the same seed gives the same reports
-bit for bit with any number of workers and any engine.
+:func:`run_batch` cuts a batch (a list of :class:`RunSpec`, or a batch that draws its own
+slices: :class:`~synchro_ros.studies.batch_runs.MonteCarloDraws`) into chunks, has an
+engine draw and run each chunk where it runs (:mod:`synchro_ros.studies.batch_chunks`),
+and hands the chunks back to ``sink(chunk)`` in run order as they finish. This process
+sends only the slices (for Monte Carlo: seed, run range and the study's base run) and
+receives compact results. Every run is drawn from the seed and its index only and
+simulated from its own spec only, so the same seed gives the same reports bit for bit
+with any number of workers, any chunking and any engine.
 
 Engines: ``None`` (this process, run by run), :class:`LocalPool` (``--workers N``:
 processes started by forkserver, SIGINT ignored, numba's cache loaded once each) and
@@ -19,7 +21,6 @@ flight, so memory stays flat whatever the number of runs.
 import concurrent.futures as cf
 import contextlib
 from dataclasses import dataclass, field
-import itertools
 import multiprocessing
 import os
 import signal
@@ -27,16 +28,16 @@ import threading
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 from synchro_ros.errors import ConfigError
-from synchro_ros.studies.batch_runs import (BatchInterrupted, Progress, Report, run_many,
-                                            RunOptions, RunSpec)
+from synchro_ros.studies.batch_chunks import Chunk, run_here, run_part, slice_of, spans
+from synchro_ros.studies.batch_runs import BatchInterrupted, Progress, Report, run_many, \
+    RunOptions, RunSpec
 
-CHUNK_MAX = 200          # runs per chunk at most (about 0.2 s of car shifts)
-CHUNKS_PER_WORKER = 8    # a batch is cut into at least this many chunks per worker
+HERE_CHUNK_RUNS = (200, 200)   # runs per chunk in this process: (smallest, largest)
 IN_FLIGHT_PER_WORKER = 2
 CONNECT_TIMEOUT_S = 3.0
 KILL_HOOK = 'SYNCHRO_BATCH_TEST_KILL'   # tests: "RUN:MARKER" kills the worker of RUN once
 INSTALL_HINT = "--dask needs dask and distributed: pip install 'synchro_ros[cluster]'"
-Sink = Callable[[int, Sequence[RunSpec], List[Report]], None]
+Sink = Callable[[Chunk], None]
 Notice = Callable[[str], None]
 
 
@@ -56,38 +57,6 @@ def parse_workers(text: str) -> int:
     if not 1 <= count <= 256:
         raise ConfigError(f'--workers {count} is out of range [1, 256]')
     return count
-
-
-def chunk_size(total: int, workers: int) -> int:
-    """Return the runs per chunk: at least CHUNKS_PER_WORKER chunks per worker."""
-    return max(1, min(CHUNK_MAX, -(-total // (workers * CHUNKS_PER_WORKER))))
-
-
-def chunks(specs: Iterable[RunSpec], size: int) -> Iterable[Tuple[int, List[RunSpec]]]:
-    """Yield ``(start, specs)`` of consecutive chunks of at most ``size`` runs."""
-    it = iter(specs)
-    start = 0
-    while True:
-        chunk = list(itertools.islice(it, size))
-        if not chunk:
-            return
-        yield start, chunk
-        start += len(chunk)
-
-
-def run_chunk(start: int, specs: Sequence[RunSpec], options: RunOptions,
-              hook: Optional[str] = None) -> List[Report]:
-    """
-    Run one chunk in a worker (runs ``start``, ``start + 1``, ...); return its reports.
-
-    :param hook: the parent's KILL_HOOK variable (tests: a worker that dies)
-    """
-    if hook:
-        run, _, marker = hook.partition(':')
-        if start <= int(run) < start + len(specs) and not os.path.exists(marker):
-            open(marker, 'w').close()
-            os.kill(os.getpid(), signal.SIGKILL)
-    return run_many(specs, options)
 
 
 @contextlib.contextmanager
@@ -115,6 +84,7 @@ class LocalPool:
     """``workers`` local processes (forkserver where there is one, else spawn)."""
 
     shared_failure = True   # a dead worker breaks the pool: every chunk in flight is lost
+    chunk_runs = (20, 200)  # runs per chunk (smallest, largest): about 0.5 ms of CPU each
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
@@ -127,9 +97,9 @@ class LocalPool:
         return cf.ProcessPoolExecutor(self.workers, mp_context=self._context,
                                       initializer=_worker_init)
 
-    def submit(self, start: int, specs: Sequence[RunSpec], options: RunOptions) -> Any:
-        """Start one chunk; return its future."""
-        return self._pool.submit(run_chunk, start, specs, options, os.environ.get(KILL_HOOK))
+    def submit(self, part: Any, options: RunOptions, want: str) -> Any:
+        """Start one chunk (a slice of the batch); return its future."""
+        return self._pool.submit(run_part, part, options, want, os.environ.get(KILL_HOOK))
 
     def wait(self, futures: Iterable[Any], timeout_s: float) -> List[Any]:
         """Return the futures that finished within ``timeout_s``."""
@@ -166,62 +136,64 @@ class BatchStats:
     runs_done: int = 0
 
 
-def _in_process(specs: Iterable[RunSpec], total: int, options: RunOptions, sink: Sink,
-                progress: Optional[Progress], size: int, stats: BatchStats) -> None:
-    for start, chunk in chunks(specs, size):
-        shifted = None if progress is None else (lambda d, _t, s=start: progress(s + d, total))
-        try:
-            reports = run_many(chunk, options, progress=shifted)
-        except BatchInterrupted as stop:
+def _in_process(runs: Sequence[Any], options: RunOptions, sink: Sink, want: str,
+                progress: Optional[Progress], size: Optional[int], stats: BatchStats) -> None:
+    """Run the chunks here one by one; on Ctrl-C the sink gets the finished runs."""
+    try:
+        for start, stop in spans(len(runs), 1, *HERE_CHUNK_RUNS, size=size):
+            chunk, interrupted = run_here(slice_of(runs, start, stop), options, want,
+                                          len(runs), progress)
             with deferred_sigint():
-                sink(start, chunk[:len(stop.reports)], stop.reports)
-            stats.runs_done += len(stop.reports)
-            raise
-        with deferred_sigint():
-            sink(start, chunk, reports)
-        stats.chunks += 1
-        stats.runs_done += len(reports)
+                sink(chunk)
+            stats.runs_done += chunk.runs
+            if interrupted:
+                raise BatchInterrupted([])
+            stats.chunks += 1
+    except BatchInterrupted:
+        raise
+    except KeyboardInterrupt:   # while drawing a chunk: the sink has the chunks before it
+        raise BatchInterrupted([]) from None
 
 
 class _Dispatch:
     """Chunks in flight on an engine, delivered to the sink in run order."""
 
-    def __init__(self, engine: Any, options: RunOptions, sink: Sink, stats: BatchStats,
-                 notice: Notice) -> None:
-        self.engine, self.options, self.sink = engine, options, sink
+    def __init__(self, engine: Any, options: RunOptions, want: str, sink: Sink,
+                 stats: BatchStats, notice: Notice) -> None:
+        self.engine, self.options, self.want, self.sink = engine, options, want, sink
         self.stats, self.notice = stats, notice
-        self.pending: Dict[Any, Tuple[int, List[RunSpec], int]] = {}
-        self.ready: Dict[int, Tuple[List[RunSpec], Optional[List[Report]]]] = {}
+        self.pending: Dict[Any, Tuple[Any, int]] = {}       # future -> (slice, tries)
+        self.ready: Dict[int, Tuple[Any, Optional[Chunk]]] = {}
         self.next_start = 0
 
-    def submit(self, start: int, chunk: List[RunSpec], tries: int = 0) -> None:
-        self.pending[self.engine.submit(start, chunk, self.options)] = (start, chunk, tries)
+    def submit(self, part: Any, tries: int = 0) -> None:
+        self.pending[self.engine.submit(part, self.options, self.want)] = (part, tries)
 
     def collect(self, timeout_s: float = 0.25) -> None:
         """Wait for finished chunks; retry or give up on lost ones; deliver in order."""
         failed = []
         for fut in self.engine.wait(self.pending, timeout_s):
-            start, chunk, tries = self.pending.pop(fut)
+            part, tries = self.pending.pop(fut)
             try:
-                self.ready[start] = (chunk, fut.result())
+                self.ready[part.start] = (part, fut.result())
             except Exception as err:   # noqa: B902 - any worker failure
                 if not self.engine.lost(err):
                     raise
-                failed.append((start, chunk, tries))
+                failed.append((part, tries))
         if failed and getattr(self.engine, 'shared_failure', False):
             failed += list(self.pending.values())
             self.pending.clear()
             self.engine.recover()
-        for start, chunk, tries in sorted(failed, key=lambda f: f[0]):
-            span = f'runs {start}-{start + len(chunk) - 1}'
+        for part, tries in sorted(failed, key=lambda f: f[0].start):
+            span = f'runs {part.start}-{part.stop - 1}'
             if tries == 0:
-                self.stats.retried.append((start, len(chunk)))
+                self.stats.retried.append((part.start, part.stop - part.start))
                 self.notice(f'a worker died; {span} run again')
-                self.submit(start, chunk, 1)
+                self.submit(part, 1)
             else:
-                self.stats.lost.append((start, len(chunk)))
+                self.stats.lost.append((part.start, part.stop - part.start))
                 self.notice(f'a worker died again; {span} lost')
-                self.ready[start] = (chunk, None)
+                self.ready[part.start] = (part, None)
         self.deliver()
 
     def deliver(self, gaps: bool = False) -> None:
@@ -231,39 +203,41 @@ class _Dispatch:
                 if not gaps:
                     return
                 self.next_start = min(self.ready)
-            chunk, reports = self.ready.pop(self.next_start)
-            if reports is not None:
+            part, chunk = self.ready.pop(self.next_start)
+            if chunk is not None:
                 with deferred_sigint():
-                    self.sink(self.next_start, chunk, reports)
-                self.stats.runs_done += len(reports)
+                    self.sink(chunk)
+                self.stats.runs_done += chunk.runs
             self.stats.chunks += 1
-            self.next_start += len(chunk)
+            self.next_start = part.stop
 
 
-def run_batch(specs: Iterable[RunSpec], total: int, options: RunOptions, sink: Sink,
-              engine: Any = None, progress: Optional[Progress] = None,
-              notice: Notice = lambda text: None, size: Optional[int] = None) -> BatchStats:
+def run_batch(runs: Sequence[Any], options: RunOptions, sink: Sink, engine: Any = None,
+              progress: Optional[Progress] = None, notice: Notice = lambda text: None,
+              size: Optional[int] = None, want: str = 'reports') -> BatchStats:
     """
-    Run ``total`` runs of ``specs`` on ``engine`` (None: here); feed ``sink`` in order.
+    Run the batch ``runs`` on ``engine`` (None: here); feed ``sink`` its chunks in order.
 
+    :param runs: a list of RunSpec, or a batch with ``slice(start, stop)`` (Monte Carlo)
     :param progress: called as ``progress(done, total)`` as runs finish
     :param notice: called with one line when a chunk is retried or lost
+    :param size: runs per chunk (default: chosen for the engine and the batch)
+    :param want: ``'reports'`` or ``'records'`` (encoded for the outputs) in each chunk
     :raises BatchInterrupted: on Ctrl-C, after the finished chunks went to the sink
         (its ``reports`` is empty: the sink has them)
     """
-    workers = getattr(engine, 'workers', 1)
-    size = size or chunk_size(total, workers)
     stats = BatchStats()
     if engine is None:
-        _in_process(specs, total, options, sink, progress, size, stats)
+        _in_process(runs, options, sink, want, progress, size, stats)
         return stats
-    work = _Dispatch(engine, options, sink, stats, notice)
+    total, workers = len(runs), engine.workers
+    work = _Dispatch(engine, options, want, sink, stats, notice)
     try:
-        for start, chunk in chunks(specs, size):
+        for start, stop in spans(total, workers, *engine.chunk_runs, size=size):
             while len(work.pending) >= workers * IN_FLIGHT_PER_WORKER:
                 work.collect()
                 _progress(progress, stats, total)
-            work.submit(start, chunk)
+            work.submit(slice_of(runs, start, stop))
         while work.pending:
             work.collect()
             _progress(progress, stats, total)
@@ -304,13 +278,10 @@ def run_reports(specs: Sequence[RunSpec], options: RunOptions = RunOptions()) ->
     :raises BatchInterrupted: on Ctrl-C
     """
     out: List[Report] = []
-
-    def sink(start: int, chunk: Sequence[RunSpec], reports: List[Report]) -> None:
-        out.extend(reports)
     engine = _STUDY_ENGINE[0]
     if engine is None:
         return run_many(specs, options)
-    stats = run_batch(specs, len(specs), options, sink, engine)
+    stats = run_batch(specs, options, lambda chunk: out.extend(chunk.reports), engine)
     if stats.lost:
         raise ConfigError(f'{sum(n for _, n in stats.lost)} run(s) lost with their workers')
     return out
