@@ -16,9 +16,10 @@ each of ``--repeats`` rounds, each round printed with the load average before it
 machine may be shared: compare ratios within a round, quote their range). The overhead
 per chunk is the time of one-run chunks beyond the runs themselves. The CPU time this
 process spends per run (drawing, sending, collecting; with the LocalCluster also its
-scheduler) depends less on the load: it is what the workers lose of the 2 cores. Peak
-RSS is that of each worker process and of this process, before and after
-``--rss-runs`` runs.
+scheduler) and the workers' CPU per run depend less on the load: 2 x (CPU per run
+alone) / (CPU per run of all processes) bounds the ratio on 2 free cores (it ignores
+the idle tail of a batch and waits). Peak RSS is that of each worker process and of
+this process, before and after ``--rss-runs`` runs.
 """
 
 import argparse
@@ -43,18 +44,42 @@ def _cpu_s():
 
 
 def _rate(engine, runs, vary, size=None, cpu=None):
-    """Return shifts/s and seconds; append this process's CPU per run [us] to ``cpu``."""
+    """
+    Return shifts/s and seconds of one batch.
+
+    ``cpu``: a list to append the CPU time per run [us] of this process and of the
+    workers (a pair) to.
+    """
     collector = Collector()
+    workers_cpu = _workers_cpu_s(engine) if cpu is not None and engine else 0.0
     start, cpu_start = time.perf_counter(), _cpu_s()
     parallel.run_batch(_specs(runs, vary), batch_runs.RunOptions(),
                        lambda chunk: collector.add_block(chunk.records), engine, size=size,
                        want='records')
     elapsed = time.perf_counter() - start
     if cpu is not None:
-        cpu.append((_cpu_s() - cpu_start) / runs * 1e6)
+        workers_cpu = (_workers_cpu_s(engine) - workers_cpu) if engine else 0.0
+        cpu.append(((_cpu_s() - cpu_start) / runs * 1e6, workers_cpu / runs * 1e6))
     assert collector.summary()['runs'] == runs
     collector.close()
     return runs / elapsed, elapsed
+
+
+def _own_cpu():
+    time.sleep(0.05)
+    return os.getpid(), _cpu_s()
+
+
+def _workers_cpu_s(engine):
+    """Return the CPU time [s] the workers (pool or Dask) used so far, summed."""
+    if isinstance(engine, parallel.LocalPool):
+        for _ in range(5):
+            futs = [engine._pool.submit(_own_cpu) for _ in range(8 * engine.workers)]
+            per_pid = dict(f.result() for f in futs)
+            if len(per_pid) == engine.workers:
+                return sum(per_pid.values())
+        raise RuntimeError('could not reach every worker')
+    return sum(c for _, c in engine.client.run(_own_cpu).values())
 
 
 def _started(make, vary):
@@ -111,20 +136,27 @@ def _overhead(name, engine, rate, vary, runs=400):
 def _rounds(args, vary, engines):
     ratios = {name: [] for name in engines}
     cpu = {name: [] for name in engines}
+    here_cpu = []
     rates = {}
     for rnd in range(args.repeats):
         line = f'round {rnd + 1} ({_load()}): '
-        one, _ = _rate(None, args.runs, vary)
+        one, _ = _rate(None, args.runs, vary, cpu=here_cpu)
         line += f'this process {one:.0f}'
         for name, engine in engines.items():
             rates[name], _ = _rate(engine, args.runs, vary, cpu=cpu[name])
             ratios[name].append(rates[name] / one)
             line += f', {name} {rates[name]:.0f} ({rates[name] / one:.2f}x)'
         print(line + ' shifts/s')
+    here = [c for c, _ in here_cpu]
+    print(f'CPU per run in this process alone: {min(here):.0f} to {max(here):.0f} us')
     for name, values in ratios.items():
+        total = [p + w for p, w in cpu[name]]
+        bound = [2 * h / t for h, t in zip(here, total)]
         print(f'{name}: {min(values):.2f}x to {max(values):.2f}x this process over '
-              f'{len(values)} rounds; CPU of this process {min(cpu[name]):.0f} to '
-              f'{max(cpu[name]):.0f} us per run')
+              f'{len(values)} rounds; CPU per run: this process '
+              f'{min(p for p, _ in cpu[name]):.0f} to {max(p for p, _ in cpu[name]):.0f} us, '
+              f'all processes {min(total):.0f} to {max(total):.0f} us, so at most '
+              f'{min(bound):.2f}x to {max(bound):.2f}x on 2 free cores')
     return rates
 
 

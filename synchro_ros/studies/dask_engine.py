@@ -56,7 +56,9 @@ def _local_cluster(distributed: Any, workers: Optional[int]) -> Any:
     try:
         return distributed.LocalCluster(
             n_workers=workers or parse_workers('auto'), threads_per_worker=1,
-            processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+            processes=True, dashboard_address=None, silence_logs=logging.ERROR,
+            # no dashboard; its HTTP server on a free loopback port (8787 may be taken)
+            scheduler_kwargs={'dashboard': False, 'dashboard_address': '127.0.0.1:0'})
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
@@ -66,7 +68,7 @@ class DaskEngine:
     """Chunks as tasks of a dask.distributed client (``address``: a scheduler or local)."""
 
     shared_failure = False   # a dead worker loses only the tasks it held
-    chunk_runs = (50, 1000)  # runs per chunk (smallest, largest): a task costs a few ms
+    chunk_runs = (100, 1000)  # runs per chunk (smallest, largest): a task costs ~4 ms here
 
     def __init__(self, address: str, workers: Optional[int] = None) -> None:
         dask, distributed = _import()
