@@ -51,15 +51,16 @@ def _rate(engine, runs, vary, size=None, cpu=None):
     workers (a pair) to.
     """
     collector = Collector()
+    specs = _specs(runs, vary)
     workers_cpu = _workers_cpu_s(engine) if cpu is not None and engine else 0.0
     start, cpu_start = time.perf_counter(), _cpu_s()
-    parallel.run_batch(_specs(runs, vary), batch_runs.RunOptions(),
+    parallel.run_batch(specs, batch_runs.RunOptions(),
                        lambda chunk: collector.add_block(chunk.records), engine, size=size,
                        want='records')
-    elapsed = time.perf_counter() - start
+    elapsed, cpu_s = time.perf_counter() - start, _cpu_s() - cpu_start
     if cpu is not None:
         workers_cpu = (_workers_cpu_s(engine) - workers_cpu) if engine else 0.0
-        cpu.append(((_cpu_s() - cpu_start) / runs * 1e6, workers_cpu / runs * 1e6))
+        cpu.append((cpu_s / runs * 1e6, workers_cpu / runs * 1e6))
     assert collector.summary()['runs'] == runs
     collector.close()
     return runs / elapsed, elapsed
