@@ -293,8 +293,9 @@ class SynchroParams:
         if unknown:
             raise ConfigError('unknown model parameter(s): ' + ', '.join(sorted(unknown)))
         base = base if base is not None else cls()
-        groups = {name: replace(getattr(base, name), **updates.get(name, {}))
-                  for name, _ in _GROUPS}
+        # Groups without updates are taken as they are (validated when they were built).
+        groups = {name: replace(getattr(base, name), **updates[name]) if name in updates
+                  else getattr(base, name) for name, _ in _GROUPS}
         return cls(**groups)
 
     def to_mapping(self) -> Dict[str, Any]:
