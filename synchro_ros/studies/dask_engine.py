@@ -23,7 +23,7 @@ from synchro_ros.studies.parallel import (CONNECT_TIMEOUT_S, INSTALL_HINT, KILL_
 ADDRESS = re.compile(r'^(tcp|tls|inproc|ucx)://[^\s/]+$')
 # Less housekeeping on the cores the runs need (this process and LocalCluster workers):
 # no statistical profiler in the workers, no work stealing (a few chunks in flight per
-# worker), slower event-loop, system and memory monitors. Not a result changes.
+# worker), slower event-loop, system and memory monitors. No result changes.
 QUIET = {'distributed.worker.profile.enabled': False,
          'distributed.scheduler.work-stealing': False,
          'distributed.admin.tick.interval': '200ms',
