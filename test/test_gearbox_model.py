@@ -125,10 +125,10 @@ def test_interlock_never_two_rails_out_of_neutral_under_random_forces():
     assert len(engaged) >= 2          # the random hand found more than one gear
 
 
-@pytest.mark.xfail(strict=True, reason='kernel: a returning sleeve pushed forward again '
-                   'passes ring and dogs to the end stop (clash at 89 rad/s), and pulling '
-                   'it back then loops end stop / pull back until the cascade limit')
 def test_kernel_return_pushed_forward_then_pulled_back_does_not_fail():
+    # A returning sleeve pushed forward again used to pass ring and dogs to the end stop
+    # (a clash at 89 rad/s), and pulling it back then looped end stop / pull back until
+    # the cascade limit (fixed with issue 10's pull-back rule and the held clash).
     from synchro_ros.model import Command, InitialState, Synchronizer
     sync = Synchronizer(initial=InitialState(300.0, 210.0), mesh_angle_rad=0.1)
     for force, steps in ((60.0, 30), (-60.0, 8), (100.0, 300), (-30.0, 300)):
