@@ -33,6 +33,7 @@ CONSOLE_SCRIPTS = [
     'synchro_shift = synchro_ros.ros.shift_node:main',
     'synchro_plot = synchro_ros.cli.plot:main',
     'synchro_study = synchro_ros.cli.study:main',
+    'synchro_gearbox = synchro_ros.ros.gearbox_main:main',
 ]
 
 

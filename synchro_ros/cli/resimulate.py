@@ -9,6 +9,7 @@ from pathlib import Path
 import sys
 
 from synchro_ros.errors import SynchroError
+from synchro_ros.io.gearbox_resimulate import is_gearbox_session, resimulate_gearbox
 from synchro_ros.io.resimulate import MAX_STEPS, resimulate, ResimulationResult
 
 
@@ -43,7 +44,8 @@ def run(path: Path, args: object) -> int:
             return 2
         overrides[key.strip()] = value.strip()
     try:
-        result = resimulate(path, overrides, getattr(args, 'max_steps', None) or MAX_STEPS)
+        run_session = resimulate_gearbox if is_gearbox_session(path) else resimulate
+        result = run_session(path, overrides, getattr(args, 'max_steps', None) or MAX_STEPS)
     except SynchroError as err:
         print(f'synchro_replay: error: {err}', file=sys.stderr)
         return 2
