@@ -59,14 +59,20 @@ class ShiftActuator:
         self.t_stage = 0.0
         self.t_start = 0.0
         self._src_plane: Optional[int] = None
+        self._clutch0 = 1.0
 
     @property
     def busy(self) -> bool:
-        """Return True while a request is under way."""
-        return self.stage != 'idle'
+        """Return True until the requested gear (or neutral) is reached."""
+        return self.stage not in ('idle', 'release')
 
     def request(self, box: Gearbox, target: Optional[int]) -> None:
-        """Start moving to ``target`` (None: neutral); the caller has checked it."""
+        """
+        Start moving to ``target`` (None: neutral); the caller has checked it.
+
+        Taken while the last shift releases too: the clutch opens again from where it is.
+        """
+        self._clutch0 = self._clutch(box.t - self.t_stage) if self.stage == 'release' else 1.0
         self.target = target
         self.t_start = self.t_stage = box.t
         self._src_plane = None if box.gear is None else rail_of(box.gear, box.p.n_gears).sleeve
@@ -151,7 +157,7 @@ class ShiftActuator:
             return 1.0
         fade = min(age / self.p.clutch_time_s, 1.0) if self.p.clutch_time_s > 0 else 1.0
         if self.stage == 'declutch':
-            return 1.0 - fade
+            return self._clutch0 * (1.0 - fade)
         if self.stage == 'release':
             return fade
         return 0.0

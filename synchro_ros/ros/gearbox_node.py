@@ -40,7 +40,6 @@ from synchro_ros.ros import qos
 from synchro_ros.ros import twin_core as core
 from synchro_ros.ros.gearbox_recording import GearboxRecording
 from synchro_ros.ros.gearbox_requests import GearboxRequests
-from synchro_ros.ros.twin_control import stamp
 from synchro_ros.ros.twin_guard import HandOffLock
 
 FAST_PERIOD_S, FAST_BUDGET_S = 0.005, 0.004   # real_time_factor 0: tick and its budget
@@ -189,8 +188,9 @@ class GearboxNode(Node):
                     msg = taken[0]
                     if kind == 'gear':
                         reason, ok = req.gear(msg.data, self.box, self.actuator)
-                        (log.info if ok else log.warning)(reason)
-                        reason = None
+                        if ok:
+                            log.info(reason)
+                            reason = None
                     elif kind == 'lever':
                         reason = req.lever(msg.x, msg.y, msg.z, now)
                     else:
@@ -257,8 +257,10 @@ class GearboxNode(Node):
 
     def _publish_report(self, report: dict) -> None:
         self.shifts += 1
-        summary = (f'{_gear(report.get("from_gear"))} -> {_gear(report.get("to_gear"))} '
-                   f'{report_summary(report)}')
+        total = report.get('total_shift_time_s')
+        what = f'in neutral after {total:.3f} s' if report.get('outcome') == 'neutral' and \
+            isinstance(total, float) else report_summary(report)
+        summary = f'{_gear(report.get("from_gear"))} -> {_gear(report.get("to_gear"))}: {what}'
         self.last_shift = summary
         level = qos.outcome_level(str(report.get('outcome', '')))
         items = report_items(report)
