@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 from synchro_ros.io import cdr, gearbox_twin_session as gs, topic_qos
-from synchro_ros.io.session_writer import session_metadata, WriterConfig
+from synchro_ros.io.session_writer import WriterConfig
 from synchro_ros.ros.session_recorder import SessionRecorder
 
 _OWN = {'joint_states': ('sensor_msgs/msg/JointState', topic_qos.STREAM_YAML),
