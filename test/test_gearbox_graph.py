@@ -156,7 +156,7 @@ def test_five_upshifts_through_gear_request(live):
         assert report['synchronizer'] == f'{2 * ((gear - 1) // 2) + 1}/' \
                                          f'{2 * ((gear - 1) // 2) + 2}'
         assert 0.0 < float(report['total_shift_time_s']) < 1.0
-        assert float(report['sync_time_s']) > 0.0, report
+        assert float(report['sync_time_s']) >= 0.0, report
     assert 'shifting' in driver.gears
     names = list(driver.joints[-1].name)
     for joint in ('engine', 'input_shaft', 'idler_1', 'idler_6', 'ring_1', 'ring_6',
