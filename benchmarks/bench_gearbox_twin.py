@@ -29,7 +29,10 @@ import time
 from typing import Dict, List
 
 from bench_twin import load, measure_stream, twin_cmd   # benchmarks/ is on sys.path
+from diagnostic_msgs.msg import DiagnosticStatus
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
 
@@ -46,24 +49,45 @@ class Shifter:
     """Requests 1 -> 6 -> 1 ... on ``gear_request`` from a thread, in a context of its own."""
 
     def __init__(self, namespace: str, every_s: float) -> None:
+        """Start requesting on ``<namespace>/gear_request`` every ``every_s`` seconds."""
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node('bench_shifter', context=self.ctx)
         self.pub = self.node.create_publisher(String, f'{namespace}/gear_request', 10)
+        self.engaged: List[float] = []   # total shift times of the engaged shifts [s]
+        self.other = 0                   # shifts with another outcome
+        self.node.create_subscription(DiagnosticStatus, f'{namespace}/shift_report',
+                                      self._on_report, QoSProfile(
+                                          depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
         self.every_s, self.sent = every_s, 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
+    def _on_report(self, msg: DiagnosticStatus) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        if values.get('outcome') == 'engaged':
+            self.engaged.append(float(values['total_shift_time_s']))
+        else:
+            self.other += 1
+
     def _run(self) -> None:
-        gears = ['1', '2', '3', '4', '5', '6', '5', '4', '3', '2']
-        while not self._stop.wait(self.every_s):
-            self.pub.publish(String(data=gears[self.sent % len(gears)]))
-            self.sent += 1
+        gears = ['2', '3', '4', '5', '6', '5', '4', '3', '2', '1']
+        next_at = time.monotonic() + self.every_s
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.02)
+            if time.monotonic() >= next_at:
+                self.pub.publish(String(data=gears[self.sent % len(gears)]))
+                self.sent += 1
+                next_at += self.every_s
 
     def close(self) -> None:
+        """Stop requesting; destroy the node."""
         self._stop.set()
         self._thread.join()
+        self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
 
@@ -85,7 +109,7 @@ def main() -> int:
                                    '/bgt_shift', True),
     }
     runs: Dict[str, List[Dict[str, float]]] = {}
-    requests = 0
+    requests, engaged, other = 0, [], 0
     for _ in range(args.rounds):
         for name, (cmd, ns, shifting) in cases.items():
             shifter = Shifter(ns, args.shift_every) if shifting else None
@@ -94,7 +118,8 @@ def main() -> int:
                     measure_stream(cmd, f'{ns}/joint_states', args.window, warmup_s=3.0))
             finally:
                 if shifter is not None:
-                    requests += shifter.sent
+                    requests, other = requests + shifter.sent, other + shifter.other
+                    engaged += shifter.engaged
                     shifter.close()
     out = {name: {k: statistics.fmean(r[k] for r in rs) for k in rs[0]}
            for name, rs in runs.items()}
@@ -109,7 +134,10 @@ def main() -> int:
         print(f'{name}: real-time factor {r["rtf"]:.4f} (goal 1.00 +- 0.01: '
               f'{"met" if abs(r["rtf"] - 1) <= 0.01 else "missed"}), CPU {r["cpu"] / twin:.2f}x '
               f'the twin\'s (goal <= 2x: {"met" if r["cpu"] <= 2 * twin else "missed"})')
-    print(f'{requests} gear requests sent in the shifting runs; per-run rtf: ' + ', '.join(
+    mean = f'{statistics.fmean(engaged):.3f}' if engaged else '-'
+    print(f'shifting runs: {requests} gear requests, {len(engaged)} shifts engaged (mean '
+          f'total shift time {mean} s), {other} other outcomes')
+    print('per-run rtf: ' + ', '.join(
         f'{name} ' + '/'.join(f'{r["rtf"]:.4f}' for r in rs) for name, rs in runs.items()))
     print(f'load after: {load()} (uptime: {os.popen("uptime").read().strip()})')
     return 0

@@ -218,9 +218,14 @@ def test_recorded_session_replays_and_resimulates_exactly(live):
     info = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.info', str(path)],
                           capture_output=True, text=True, timeout=60)
     assert info.returncode == 0 and '/gbx/gear' in info.stdout, info.stdout + info.stderr
+    assert info.stdout.count('outcome') >= 7
+    png = directory / 'sequence.png'
+    plot = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.plot', str(path), '--out',
+                           str(png)], capture_output=True, text=True, timeout=120)
+    assert plot.returncode == 0 and png.stat().st_size > 10_000, plot.stderr
     # Replayed onto the graph (the live gearbox stopped): the shifts and gears come again.
     stop(proc)
-    recorded = [m for m in session_reader.iter_messages(path, topics=['/gbx/shift_report'])]
+    recorded = list(session_reader.iter_messages(path, topics=['/gbx/shift_report']))
     driver.reports.clear()
     driver.gears.clear()
     play = subprocess.Popen([sys.executable, '-m', 'synchro_ros.ros.replay_node', str(path),

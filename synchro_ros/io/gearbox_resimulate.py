@@ -31,7 +31,7 @@ def is_gearbox_session(path: Path) -> bool:
 
 
 def _offline_config(meta: Dict[str, str]) -> dict:
-    """The configuration of a ``synchro_sim gearbox --mcap`` session, from its metadata."""
+    """Return the configuration of a ``synchro_sim gearbox --mcap`` session (metadata)."""
     try:
         params = GearboxParams.from_mapping(json.loads(meta['model_parameters']))
         initial = json.loads(meta['initial_state'])

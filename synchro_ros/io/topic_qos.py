@@ -26,7 +26,8 @@ LATCHED_YAML = to_yaml([LATCHED])
 # diagnostic_msgs/DiagnosticStatus levels, and the level of each shift outcome.
 LEVELS: Dict[str, int] = {'OK': 0, 'WARN': 1, 'ERROR': 2, 'STALE': 3}
 LEVEL_NAMES: Dict[int, str] = {number: name for name, number in LEVELS.items()}
-REPORT_LEVELS: Dict[str, str] = {'engaged': 'OK', 'aborted': 'WARN', 'clash': 'ERROR'}
+REPORT_LEVELS: Dict[str, str] = {'engaged': 'OK', 'aborted': 'WARN', 'clash': 'ERROR',
+                                 'neutral': 'OK'}   # neutral: a gearbox shift to N, done
 
 
 def outcome_level(outcome: str) -> int:
