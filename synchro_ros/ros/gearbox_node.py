@@ -12,7 +12,7 @@ parameters: docs/interfaces.md.
 import math
 import time
 import traceback
-from typing import Any, List, Optional
+from typing import Any, List
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3
@@ -31,7 +31,7 @@ from synchro_ros.errors import ConfigError
 from synchro_ros.io import cdr, gearbox_twin_session as gs
 from synchro_ros.io.gearbox_config import load_gearbox_preset
 from synchro_ros.io.session_writer import session_metadata
-from synchro_ros.io.twin_session import report_items, report_summary
+from synchro_ros.io.twin_session import report_items
 from synchro_ros.model.gearbox import Gearbox, GearboxInputs
 from synchro_ros.model.gearbox_actuator import ShiftActuator
 from synchro_ros.model.simulate import warm_up
@@ -243,12 +243,18 @@ class GearboxNode(Node):
         data = self.encoder.encode(self.sim_ns, *gs.joint_arrays(box))
         self.pub_joints.publish(data)
         self.recording.note_joints(data)
-        if box.gear_label != self.last_gear:
-            self._publish_gear(box.gear_label)
+        label = self._label()
+        if label != self.last_gear:
+            self._publish_gear(label)
         for report in reports:
             self._publish_report(report)
         if result.status != 'running':
             self.get_logger().error(f'model failed: {result.message}; call ~/reset')
+
+    def _label(self) -> str:
+        # A requested shift is 'shifting' from the request until the gear (or neutral) is
+        # reached, also while the clutch opens and across neutral on the way.
+        return 'shifting' if self.actuator.busy else self.box.gear_label
 
     def _publish_gear(self, label: str) -> None:
         self.last_gear = label
@@ -257,10 +263,7 @@ class GearboxNode(Node):
 
     def _publish_report(self, report: dict) -> None:
         self.shifts += 1
-        total = report.get('total_shift_time_s')
-        what = f'in neutral after {total:.3f} s' if report.get('outcome') == 'neutral' and \
-            isinstance(total, float) else report_summary(report)
-        summary = f'{_gear(report.get("from_gear"))} -> {_gear(report.get("to_gear"))}: {what}'
+        summary = shift_summary(report)
         self.last_shift = summary
         level = qos.outcome_level(str(report.get('outcome', '')))
         items = report_items(report)
@@ -317,8 +320,21 @@ class GearboxNode(Node):
         super().destroy_node()
 
 
-def _gear(value: Optional[int]) -> str:
-    return 'N' if value is None else str(value)
+def _num(report: dict, key: str, fmt: str) -> str:
+    value = report.get(key)
+    return format(value, fmt) if isinstance(value, (int, float)) else '-'
+
+
+def shift_summary(report: dict) -> str:
+    """Return e.g. ``2 -> 3: engaged, 0.061 s (sync 0.007 s, peak sleeve force 429 N)``."""
+    gears = ' -> '.join('N' if report.get(k) is None else str(report[k])
+                        for k in ('from_gear', 'to_gear'))
+    outcome = report.get('outcome', 'unknown')
+    text = f'{gears}: {outcome}, {_num(report, "total_shift_time_s", ".3f")} s'
+    if outcome in ('engaged', 'clash'):
+        text += (f' (sync {_num(report, "sync_time_s", ".3f")} s, peak sleeve force '
+                 f'{_num(report, "peak_sleeve_force_n", ".0f")} N)')
+    return text
 
 
 def _declare(node: Node) -> dict:
