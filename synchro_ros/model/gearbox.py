@@ -11,20 +11,21 @@ engine, pulls the sleeve out of the engaged gear against its detent and the dog 
 friction, and moves the selector across the gate.
 """
 
-from dataclasses import dataclass, field
 import math
 import random
 from typing import Dict, List, Optional
 
+__all__ = ['Gearbox', 'GearboxInputs', 'GearboxStep', 'PHASES']
+
 from synchro_ros.errors import ConfigError, ModelFault
 from synchro_ros.model import gearbox_pull as pull
 from synchro_ros.model.gearbox_gate import gear_of, rail_of, Selector
+from synchro_ros.model.gearbox_inputs import check_inputs, GearboxInputs, GearboxStep
 from synchro_ros.model.gearbox_ledger import Ledger
 from synchro_ros.model.gearbox_params import GearboxParams
 from synchro_ros.model.gearbox_report import ShiftRecord
-from synchro_ros.model.gearbox_torques import (clutch_torque_nm, DragTable,
-                                               engine_torque_nm)
-from synchro_ros.model.layout import Cmd
+from synchro_ros.model.gearbox_torques import Clutch, DragTable, engine_torque_nm
+from synchro_ros.model.layout import Cmd, Par
 from synchro_ros.model.phases import Phase
 from synchro_ros.model.state import (InitialState, T_RING, TH_D, TH_G, TH_O, W_D, W_G, W_O,
                                      W_SR, X_FK, X_SL)
@@ -32,29 +33,7 @@ from synchro_ros.model.synchronizer import Synchronizer
 
 PHASES = ('neutral', 'engaging', 'engaged', 'pull_out', 'crossing', 'clash', 'failed')
 _IN, _OUT = int(Cmd.INPUT_TORQUE_NM), int(Cmd.OUTPUT_TORQUE_NM)
-
-
-@dataclass(frozen=True)
-class GearboxInputs:
-    """Driver (or actuator) inputs of one step."""
-
-    shift_force_n: float = 0.0    # knob, shift axis: + forward (odd gears), - back
-    select_force_n: float = 0.0   # knob, select axis: + towards the higher planes
-    clutch: float = 1.0           # 0 open ... 1 closed
-    throttle_nm: float = 0.0      # engine torque demand on top of the governor
-
-
-@dataclass
-class GearboxStep:
-    """What one step returns: time, phase, gear label, events and finished shift reports."""
-
-    time_s: float
-    phase: str
-    gear: str
-    events: List[tuple] = field(default_factory=list)     # (time_s, text)
-    reports: List[dict] = field(default_factory=list)
-    status: str = 'running'
-    message: str = ''
+_T1 = int(Par.T1)
 
 
 class Gearbox:
@@ -86,10 +65,11 @@ class Gearbox:
         self.rng, self.mesh_angle_rad = random.Random(seed), mesh_angle_rad
         # Per gear (index m - 1), fixed: ratio, its ring's oil film, its rail.
         self._ratio = [params.ratio(m) for m in range(1, n + 1)]
-        self._film = [params.side(m).cone.oil_film_drag_nms for m in range(1, n + 1)]
+        self._film = [params.film_nms(m) for m in range(1, n + 1)]
         self._rail = [rail_of(m, n) for m in range(1, n + 1)]
         self.drag = DragTable(params.gearbox, params.synchro.thermal.oil_temperature_k)
         self.selector = Selector(params)
+        self.clutch = Clutch(params.clutch)
         self.ledger = Ledger()
         self.ring_temperature_k = [params.synchro.thermal.oil_temperature_k] * n
         self._models: Dict[int, Synchronizer] = {}
@@ -151,9 +131,9 @@ class Gearbox:
         return 'N' if self.phase == 'neutral' else 'shifting'
 
     def stored_energy_j(self) -> float:
-        """Return kinetic and potential energy of kernel, engine and pulled sleeve [J]."""
+        """Return the energy of kernel, engine, pulled sleeve and clutch damper [J]."""
         return self.sync.energy_j() + 0.5 * self.p.engine.inertia_kgm2 * self.w_e ** 2 + \
-            self.sleeve.kinetic_j(self.p.synchro)
+            self.sleeve.kinetic_j(self.p.synchro) + self.clutch.stored_j()
 
     # ------------------------------------------------------------ stepping
     def step(self, dt_s: float, inputs: GearboxInputs = GearboxInputs()) -> GearboxStep:
@@ -167,7 +147,7 @@ class Gearbox:
             raise ModelFault(f'cannot step a failed gearbox: {self.message}')
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise ConfigError(f'dt_s = {dt_s!r} must be a positive finite number')
-        _check_inputs(inputs)
+        check_inputs(inputs)
         self.events, self.reports = [], []
         n = max(1, math.ceil(dt_s / self.p.gearbox.coupling_step_s - 1e-9))
         for _ in range(n):
@@ -183,13 +163,16 @@ class Gearbox:
         self._open_record(u)
         sync, i = self.sync, self._ratio[self.active - 1]
         w_in, w_o = float(sync.y[W_G]) * i, float(sync.y[W_O])
-        t_cl = clutch_torque_nm(self.p.clutch, u.clutch, self.w_e - w_in)
-        t_drag, t_film_out = self._drag(w_in, w_o)
-        sync.C[_IN], sync.C[_OUT] = i * (t_cl + t_drag), t_film_out
+        t_cl = self.clutch.torque_nm(u.clutch, self.w_e - w_in)
+        t_film_in, t_film_out = self._films(w_in, w_o)
+        sync.C[_IN], sync.C[_OUT] = i * (t_cl + t_film_in), t_film_out
+        if self.drag.active:   # the measured drag at this speed, as the kernel's Coulomb
+            sync.P[_T1] = i * (self.p.gearbox.input_drag_coulomb_nm +
+                               self.drag.magnitude_nm(w_in))
         th_g, th_o = float(sync.y[TH_G]), float(sync.y[TH_O])
         sync.advance(h, self._kernel_knob(u.shift_force_n))
         d_in, d_o = (float(sync.y[TH_G]) - th_g) * i, float(sync.y[TH_O]) - th_o
-        self.ledger.hook(t_cl * d_in, t_drag * d_in + t_film_out * d_o)
+        self.ledger.hook(t_cl * d_in, t_film_in * d_in + t_film_out * d_o)
         self._engine(h, u, t_cl, d_in)
         self.t += h
         if sync.status == 'failed':
@@ -207,18 +190,24 @@ class Gearbox:
         friction = e.friction_nm * math.tanh(w0 / 0.5)
         self.w_e = w0 + h * (t_e - t_cl) / e.inertia_kgm2
         mean = 0.5 * (w0 + self.w_e)   # exact work of a torque held over the step
+        wound = self.clutch.advance(u.clutch, mean * h - d_in)
         self.ledger.engine((t_e + friction) * mean * h, friction * mean * h,
-                           t_cl * mean * h - t_cl * d_in)
+                           t_cl * (mean * h - d_in) - wound)
 
-    def _drag(self, w_in: float, w_o: float) -> tuple:
-        """Return the table drag plus the other rings' oil films at the input, and at the output."""
-        t_in = self.drag.torque_nm(w_in) if self.drag.active else 0.0
-        t_out, skip = 0.0, self.active - 1
+    def _films(self, w_in: float, w_o: float) -> tuple:
+        """
+        Return the other rings' oil-film cross terms at the input shaft and the output.
+
+        The film of ring j, c_j (w_j - w_o), acts on idler j and, reacting, on the hub;
+        its viscous parts -c_j w_j and -c_j w_o are in the kernel (``GearboxParams.side``),
+        the cross terms c_j w_o (on idler j) and c_j w_j (on the hub) are these.
+        """
+        t_in = t_out = 0.0
+        skip = self.active - 1
         for k, (i, c) in enumerate(zip(self._ratio, self._film)):
             if k != skip:
-                t = c * (w_in / i - w_o)
-                t_in -= t / i
-                t_out += t
+                t_in += c * w_o / i
+                t_out += c * w_in / i
         return t_in, t_out
 
     # ------------------------------------------------------------ the shift axis
@@ -245,9 +234,11 @@ class Gearbox:
         """Pull-out of the engaged gear and the crossing to neutral (sleeve side)."""
         if self.phase not in ('engaged', 'pull_out', 'crossing'):
             return
-        rail, side = self._rail[self.active - 1], self.p.side(self.active)
-        s = self.p.synchro
+        rail, s = self._rail[self.active - 1], self.p.synchro
         pull_n = -rail.sign * s.linkage.efficiency * s.linkage.ratio * force
+        if self.phase == 'engaged' and pull_n <= 0.0 and self.record is None:
+            return      # nothing pulls: the loaded dogs need not be looked at
+        side = self.p.side(self.active)
         t_dog = pull.dog_torque_nm(self.sync) if self.phase != 'crossing' else 0.0
         resist = pull.resistance_n(self.p.gearbox, side, t_dog)
         if self.phase == 'engaged':
@@ -274,7 +265,7 @@ class Gearbox:
                 self.record.t_neutral = self.t
 
     def _disengage(self) -> None:
-        """The sleeve teeth leave the dogs: the input side turns free of the output."""
+        """Let the sleeve teeth leave the dogs: the input side turns free of the output."""
         self.phase, self.gear = 'crossing', None
         self.events.append((self.t, f'dogs of gear {self.active} disengaged'))
         if self.record is not None:
@@ -290,6 +281,7 @@ class Gearbox:
             self.events.append((self.t, f'engaging gear {self.active}'))
             if self.record is not None:
                 self.record.t_engage = self.t
+                self.record.delta_omega_engage = float(self.sync.y[W_G] - self.sync.y[W_O])
         elif self.phase in ('engaging', 'clash'):
             if kp == Phase.ENGAGED:
                 self.phase, self.gear = 'engaged', self.active
@@ -377,13 +369,3 @@ class Gearbox:
     def _fail(self, message: str) -> None:
         self.status, self.message, self.phase = 'failed', message, 'failed'
         self._close('failed', None)
-
-
-def _check_inputs(u: GearboxInputs) -> None:
-    for name in ('shift_force_n', 'select_force_n', 'clutch', 'throttle_nm'):
-        value = getattr(u, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                not math.isfinite(value):
-            raise ConfigError(f'gearbox input {name} = {value!r} is not a finite number')
-    if not 0.0 <= u.clutch <= 1.0:
-        raise ConfigError(f'gearbox input clutch = {u.clutch!r} is out of range [0, 1]')
