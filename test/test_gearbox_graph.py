@@ -196,6 +196,35 @@ def test_bad_requests_refused_and_counted(live):
     assert report['outcome'] == 'neutral' and report['from_gear'] == '6'
 
 
+def test_driver_hand_and_clutch_pedal_shift_without_a_request(live):
+    """From N: pedal down, knob pushed forward on lever_force: 3rd engages (neutral plane)."""
+    _, driver, _ = live
+    assert driver.gears[-1] == 'N'
+    count = len(driver.reports)
+    driver.clutch.publish(Float64(data=0.0))
+    end = time.monotonic() + SHIFT_S
+    while time.monotonic() < end and driver.gears[-1] != '3':
+        driver.lever.publish(Vector3(x=80.0, y=0.0, z=0.0))
+        driver.spin_until(lambda: False, 0.01)
+    driver.lever.publish(Vector3(x=0.0, y=0.0, z=0.0))
+    driver.clutch.publish(Float64(data=1.0))
+    assert driver.spin_until(lambda: len(driver.reports) > count, SHIFT_S), driver.gears[-4:]
+    report = _values(driver.reports[count])
+    assert (report['from_gear'], report['to_gear'], report['outcome']) == ('', '3', 'engaged')
+    assert driver.gears[-1] == '3'
+
+
+def test_bad_parameters_end_the_start_with_one_line():
+    """A parameter out of range or an unknown preset: exit 2, one line, no traceback."""
+    for param, needle in (('publish_rate_hz:=5000', 'publish_rate_hz = 5000.0 is out of range'),
+                          ('gearbox.preset:=nope', "gearbox preset 'nope'"),
+                          ('initial.gear:=9', 'initial.gear')):
+        proc = start_gearbox('/gbx_bad', param)
+        out = proc.communicate(timeout=60)[0]
+        assert proc.returncode == 2 and needle in out and 'Traceback' not in out, out
+        assert len(out.strip().splitlines()) == 1, out
+
+
 def test_recorded_session_replays_and_resimulates_exactly(live):
     """The session of the tests above: every joint state and report re-simulated exactly."""
     proc, driver, directory = live
@@ -206,7 +235,7 @@ def test_recorded_session_replays_and_resimulates_exactly(live):
     meta = session_reader.read_summary(path).metadata['synchro_ros']
     assert meta['mode'] == 'gearbox' and meta['node'] == '/gbx/synchro_gearbox'
     result = resimulate_gearbox(path)
-    assert result.reports_compared >= 7 and not result.report_mismatches
+    assert result.reports_compared == 8 and not result.report_mismatches
     assert result.steps > 1000 and result.segments == 1
     worst = max(s.max_abs for s in result.signals.values())
     assert worst == 0.0, [(s.name, s.max_abs) for s in result.signals.values() if s.max_abs]
@@ -218,7 +247,7 @@ def test_recorded_session_replays_and_resimulates_exactly(live):
     info = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.info', str(path)],
                           capture_output=True, text=True, timeout=60)
     assert info.returncode == 0 and '/gbx/gear' in info.stdout, info.stdout + info.stderr
-    assert info.stdout.count('outcome') >= 7
+    assert info.stdout.count('outcome') == 8
     png = directory / 'sequence.png'
     plot = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.plot', str(path), '--out',
                            str(png)], capture_output=True, text=True, timeout=120)
@@ -239,5 +268,5 @@ def test_recorded_session_replays_and_resimulates_exactly(live):
     finally:
         output = stop(play)
     assert [_values(r)['to_gear'] for r in driver.reports] == \
-        ['2', '3', '4', '5', '6', '', '1'], output
+        ['2', '3', '4', '5', '6', '', '3', '1'], output
     assert driver.gears[0] == '1' and '6' in driver.gears
