@@ -21,7 +21,7 @@ from synchro_ros.model.gearbox import Gearbox, GearboxInputs
 from synchro_ros.model.gearbox_actuator import ActuatorParams, ShiftActuator
 from synchro_ros.model.gearbox_runner import run_shifts, ShiftPlan
 from synchro_ros.ros.gearbox_requests import GearboxRequests
-from synchro_ros.ros.gearbox_twin_params import check_value, GEARBOX_PARAMS
+from synchro_ros.ros.gearbox_twin_params import actuator_params, check_value, GEARBOX_PARAMS
 
 
 @pytest.fixture(scope='module')
@@ -103,12 +103,24 @@ def test_requests_refused_with_a_reason_and_counted(car):
 @pytest.mark.parametrize('name,value', [
     ('publish_rate_hz', 0.5), ('publish_rate_hz', math.nan), ('real_time_factor', 0.001),
     ('initial.output_speed_rad_s', -1.0), ('mesh_angle_rad', math.inf),
-    ('actuator.shift_force_n', 5000.0), ('recording.compression', 'gzip'),
+    ('actuator.shift_force_n', 5000.0), ('actuator.timeout_s', math.inf),
+    ('recording.compression', 'gzip'),
     ('gearbox.preset', ''), ('recording.topics', ['']), ('seed', -1)])
 def test_bad_parameters_named_with_their_range(name, value):
     reason = check_value(name, value)
     assert reason and reason.startswith(name)
     assert check_value(name, next(p.default for p in GEARBOX_PARAMS if p.name == name)) is None
+
+
+def test_actuator_defaults_to_the_preset_shift_plan():
+    values = {p.name: p.default for p in GEARBOX_PARAMS}
+    truck = load_gearbox_preset('heavy_truck_gearbox')
+    params = actuator_params(values, truck.plan)
+    assert (params.shift_force_n, params.timeout_s) == (truck.plan['knob_force_n'],
+                                                        truck.plan['max_shift_s'])
+    values['actuator.shift_force_n'] = 90.0
+    assert actuator_params(values, truck.plan).shift_force_n == 90.0
+    assert actuator_params(values, {}).select_force_n == ActuatorParams().select_force_n
 
 
 def test_session_records_refused_when_damaged(car):

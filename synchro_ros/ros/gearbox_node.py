@@ -65,7 +65,7 @@ class GearboxNode(Node):
             raise ConfigError(f'initial.gear: {err}') from None
         speed = v['initial.output_speed_rad_s']
         self.output_speed0 = self.preset.output_speed_rad_s if math.isnan(speed) else speed
-        self.actuator_params = gp.actuator_params(v)
+        self.actuator_params = gp.actuator_params(v, self.preset.plan)
         self.lock = HandOffLock()
         self.fqn = self.get_fully_qualified_name()
         self.requests = GearboxRequests(v['command.max_lever_force_n'], v['command_timeout_s'])

@@ -39,18 +39,24 @@ GEARBOX_PARAMS: Tuple[NodeParam, ...] = (
               applies=START),
     NodeParam('command.max_lever_force_n', 1000.0, 'N', 1.0, 1e5,
               'lever_force components beyond +-this are rejected', applies=START),
-    NodeParam('actuator.shift_force_n', 70.0, 'N', 1.0, 1000.0,
-              'shift actuator: shift-axis force at the knob, pull and push', applies=START),
-    NodeParam('actuator.select_force_n', 25.0, 'N', 1.0, 1000.0,
-              'shift actuator: select-axis force at the knob', applies=START),
-    NodeParam('actuator.force_rate_n_per_s', 1500.0, 'N/s', 1.0, 1e6,
-              'shift actuator: rise of the shift force', applies=START),
-    NodeParam('actuator.clutch_time_s', 0.05, 's', 0.0, 2.0,
-              'shift actuator: clutch opening and closing time', applies=START),
-    NodeParam('actuator.settle_s', 0.1, 's', 0.0, 10.0,
-              'shift actuator: time after engagement before the next request', applies=START),
-    NodeParam('actuator.timeout_s', 2.0, 's', 0.01, 30.0,
-              'shift actuator: a shift not done by then is ended and reported', applies=START),
+    # The actuator's profile: NaN = the preset's shift plan (shift: knob_force_n, ...).
+    NodeParam('actuator.shift_force_n', math.nan, 'N', 1.0, 1000.0,
+              'shift actuator: shift-axis force at the knob, pull and push; NaN = the '
+              "preset's knob_force_n", applies=START),
+    NodeParam('actuator.select_force_n', math.nan, 'N', 1.0, 1000.0,
+              "shift actuator: select-axis force at the knob; NaN = the preset's",
+              applies=START),
+    NodeParam('actuator.force_rate_n_per_s', math.nan, 'N/s', 1.0, 1e6,
+              "shift actuator: rise of the shift force; NaN = the preset's", applies=START),
+    NodeParam('actuator.clutch_time_s', math.nan, 's', 0.0, 2.0,
+              "shift actuator: clutch opening and closing time; NaN = the preset's",
+              applies=START),
+    NodeParam('actuator.settle_s', math.nan, 's', 0.0, 10.0,
+              'shift actuator: time after engagement before the next request; NaN = the '
+              "preset's", applies=START),
+    NodeParam('actuator.timeout_s', math.nan, 's', 0.01, 30.0,
+              'shift actuator: a shift not done by then is ended and reported; NaN = the '
+              "preset's max_shift_s", applies=START),
     NodeParam('actuator.operates_clutch', True, '-', None, None,
               'shift actuator opens the clutch for its shifts (an AMT); false: only the '
               'clutch topic does', applies=START),
@@ -66,8 +72,11 @@ GEARBOX_PARAMS: Tuple[NodeParam, ...] = (
               'most recorded data a crash may lose', applies=START),
 )
 GEARBOX_PARAM_BY_NAME: Dict[str, NodeParam] = {p.name: p for p in GEARBOX_PARAMS}
-ACTUATOR_KEYS = ('shift_force_n', 'select_force_n', 'force_rate_n_per_s', 'clutch_time_s',
-                 'settle_s', 'timeout_s', 'operates_clutch')
+# actuator.<key> -> the preset's shift plan key it defaults to
+ACTUATOR_PLAN_KEYS = {'shift_force_n': 'knob_force_n', 'select_force_n': 'select_force_n',
+                      'force_rate_n_per_s': 'force_rate_n_per_s',
+                      'clutch_time_s': 'clutch_time_s', 'settle_s': 'settle_s',
+                      'timeout_s': 'max_shift_s'}
 
 
 def check_value(name: str, value: Any) -> Optional[str]:
@@ -77,6 +86,8 @@ def check_value(name: str, value: Any) -> Optional[str]:
     :return: None if valid, else a reason naming parameter, range and value.
     """
     p = GEARBOX_PARAM_BY_NAME[name]
+    if name.startswith('actuator.') and isinstance(value, float) and math.isnan(value):
+        return None   # the preset's
     if p.choices and value not in p.choices:
         return f'{name} = {value!r} is not one of {list(p.choices)}'
     if p.lo is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
@@ -109,6 +120,20 @@ def check_all(values: Mapping[str, Any]) -> None:
             raise ConfigError(reason)
 
 
-def actuator_params(values: Mapping[str, Any]) -> ActuatorParams:
-    """Return the shift actuator's parameters from the ``actuator.*`` values."""
-    return ActuatorParams(**{k: values[f'actuator.{k}'] for k in ACTUATOR_KEYS})
+def actuator_params(values: Mapping[str, Any], plan: Mapping[str, float]) -> ActuatorParams:
+    """
+    Return the shift actuator's parameters: the ``actuator.*`` values, NaN ones from ``plan``.
+
+    :param plan: the preset's shift plan (``shift:`` of the preset); a key it lacks
+        keeps the built-in default of :class:`ActuatorParams`.
+    :raises ConfigError: if a preset value is out of the actuator's range
+    """
+    chosen: Dict[str, Any] = {'operates_clutch': values['actuator.operates_clutch']}
+    for key, plan_key in ACTUATOR_PLAN_KEYS.items():
+        value = values[f'actuator.{key}']
+        if math.isnan(value):
+            if plan_key not in plan:
+                continue
+            value = plan[plan_key]
+        chosen[key] = value
+    return ActuatorParams(**chosen)
