@@ -229,14 +229,18 @@ def test_recorded_session_replays_and_resimulates_exactly(live):
     """The session of the tests above: every joint state and report re-simulated exactly."""
     proc, driver, directory = live
     driver.shift('1')
+    reply = driver.call('reset')                 # a second segment: back in gear 1
+    assert reply.success and 'in 1' in reply.message, reply.message
+    driver.spin_until(lambda: False, 0.3)
+    driver.shift('2')
     reply = driver.call('stop_recording')
     assert reply.success, reply.message
     path = next(directory.glob('*.mcap'))
     meta = session_reader.read_summary(path).metadata['synchro_ros']
     assert meta['mode'] == 'gearbox' and meta['node'] == '/gbx/synchro_gearbox'
     result = resimulate_gearbox(path)
-    assert result.reports_compared == 8 and not result.report_mismatches
-    assert result.steps > 1000 and result.segments == 1
+    assert result.reports_compared == 9 and not result.report_mismatches
+    assert result.steps > 1000 and result.segments == 2
     worst = max(s.max_abs for s in result.signals.values())
     assert worst == 0.0, [(s.name, s.max_abs) for s in result.signals.values() if s.max_abs]
     out = subprocess.run([sys.executable, '-m', 'synchro_ros.ros.replay_node', str(path),
@@ -247,7 +251,7 @@ def test_recorded_session_replays_and_resimulates_exactly(live):
     info = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.info', str(path)],
                           capture_output=True, text=True, timeout=60)
     assert info.returncode == 0 and '/gbx/gear' in info.stdout, info.stdout + info.stderr
-    assert info.stdout.count('outcome') == 8
+    assert info.stdout.count('outcome') == 9
     png = directory / 'sequence.png'
     plot = subprocess.run([sys.executable, '-m', 'synchro_ros.cli.plot', str(path), '--out',
                            str(png)], capture_output=True, text=True, timeout=120)
@@ -268,5 +272,5 @@ def test_recorded_session_replays_and_resimulates_exactly(live):
     finally:
         output = stop(play)
     assert [_values(r)['to_gear'] for r in driver.reports] == \
-        ['2', '3', '4', '5', '6', '', '3', '1'], output
+        ['2', '3', '4', '5', '6', '', '3', '1', '2'], output
     assert driver.gears[0] == '1' and '6' in driver.gears
