@@ -10,6 +10,7 @@ counts), the session records (each one refused when damaged), the re-simulation 
 import math
 import subprocess
 import sys
+import types
 
 import pytest
 from synchro_ros.errors import SessionFileError
@@ -98,6 +99,35 @@ def test_requests_refused_with_a_reason_and_counted(car):
     assert req.rejected == {'unknown_gear': 1, 'while_shifting': 1, 'already_in_gear': 1,
                             'model_failed': 0, 'non_finite': 2, 'out_of_range': 2}
     assert req.received == 10 and req.rejected_total == 7
+
+
+def test_a_sleeve_left_off_neutral_is_taken_over_unless_a_hand_is_on_the_knob(car):
+    stray = types.SimpleNamespace(p=car.params, status='running', gear_label='shifting',
+                                  phase='engaging', t=0.0, gear=None)
+    req, act = GearboxRequests(), ShiftActuator()
+    assert req.lever(30.0, 0.0, 0.0, 0.0) is None
+    assert req.gear('2', stray, act) == ('gear_request 2 refused: a shift is under way '
+                                         '(engaging)', False)
+    assert req.lever(0.0, 0.0, 0.0, 0.1) is None
+    assert req.gear('2', stray, act) == ('shifting shifting -> 2', True) and act.busy
+
+
+def test_a_timed_out_synchronization_pulls_the_sleeve_back(car):
+    box = Gearbox(car.params, 40.0, gear=2)
+    act = ShiftActuator(ActuatorParams(operates_clutch=False, timeout_s=0.3))
+    act.request(box, 3)
+    stages = []
+    for _ in range(400):
+        force, select, _ = act.inputs(box)
+        result = box.step(1e-3, GearboxInputs(force, select, 1.0, 30.0))
+        for outcome, _ in act.advance(box, result.reports):
+            box.close_shift(outcome)
+        if not stages or stages[-1] != (act.stage, box.phase):
+            stages.append((act.stage, box.phase))
+    # Pulled out off throttle, the engine keeps the input side from synchronizing: at the
+    # timeout the actuator pulls the sleeve back to neutral before it lets go.
+    assert ('push', 'engaging') in stages and ('back', 'engaging') in stages
+    assert stages.index(('back', 'engaging')) + 1 == stages.index(('release', 'neutral'))
 
 
 @pytest.mark.parametrize('name,value', [

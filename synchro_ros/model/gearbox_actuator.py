@@ -115,11 +115,14 @@ class ShiftActuator:
         age = box.t - self.t_stage
         if any(r.get('outcome') == 'clash' for r in reports) and self.stage == 'push':
             return self._go('back', box)
+        if self.stage == 'back' and age > self.p.timeout_s:
+            return self._go('release', box)     # the sleeve does not come back: let go
         if self.stage not in ('release', 'back') and box.t - self.t_start > self.p.timeout_s:
             outcome = 'pull_out_blocked' if box.phase in ('engaged', 'pull_out') else \
                 'sync_timeout' if box.phase == 'engaging' else 'timeout'
             closes.append((outcome, self.target))
-            self._go('release', box)
+            # A sleeve left between neutral and the gear is pulled back to neutral.
+            self._go('back' if box.phase in ('engaging', 'clash') else 'release', box)
             return closes
         nxt = self._next(box, age)
         if nxt == 'release' and self.target is None and self.stage == 'pull':

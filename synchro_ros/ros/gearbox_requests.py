@@ -63,7 +63,9 @@ class GearboxRequests:
         if box.status != 'running':
             return self._refuse('model_failed', f'gear_request {label} refused: the model '
                                 'failed (call ~/reset)'), False
-        if actuator.busy or box.gear_label == 'shifting':
+        # Under way: the actuator's shift, or the driver's hand moving the sleeve. A sleeve
+        # left off neutral with nobody on the knob (after a failed shift) is taken over.
+        if actuator.busy or (box.gear_label == 'shifting' and self.lever_n != (0.0, 0.0)):
             return self._refuse('while_shifting', f'gear_request {label} refused: a shift '
                                 f'is under way ({box.phase})'), False
         if box.gear_label == label:
