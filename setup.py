@@ -34,6 +34,7 @@ CONSOLE_SCRIPTS = [
     'synchro_plot = synchro_ros.cli.plot:main',
     'synchro_study = synchro_ros.cli.study:main',
     'synchro_fit = synchro_ros.cli.fit:main',
+    'synchro_gearbox = synchro_ros.ros.gearbox_main:main',
 ]
 
 
