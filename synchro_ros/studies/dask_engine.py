@@ -56,7 +56,9 @@ def _local_cluster(distributed: Any, workers: Optional[int]) -> Any:
     try:
         return distributed.LocalCluster(
             n_workers=workers or parse_workers('auto'), threads_per_worker=1,
-            processes=True, dashboard_address=None, silence_logs=logging.ERROR,
+            # Workers log a lost scheduler at ERROR with a traceback when the cluster
+            # closes or after Ctrl-C; this process reports what failed in one line.
+            processes=True, dashboard_address=None, silence_logs=logging.CRITICAL,
             # no dashboard; its HTTP server on a free loopback port (8787 may be taken)
             scheduler_kwargs={'dashboard': False, 'dashboard_address': '127.0.0.1:0'})
     finally:
