@@ -70,8 +70,8 @@ def _write_samples(writer: SessionWriter, run: GearboxRun, params: GearboxParams
     s, names = run.series, joint_names(params)
     ratios = params.gearbox.ratios
     last_gear = None
-    reports = sorted(run.reports, key=lambda r: r.get('phase_start_s.shift') or 0.0)
-    ends = [(r.get('phase_start_s.shift') or 0.0) + (r.get('total_shift_time_s') or 0.0)
+    reports = sorted(run.reports, key=lambda r: r.get('shift_start_s') or 0.0)
+    ends = [(r.get('shift_start_s') or 0.0) + (r.get('total_shift_time_s') or 0.0)
             for r in reports]
     k = 0
     for i, t in enumerate(s['time_s']):

@@ -32,9 +32,12 @@ class ShiftRecord:
         report.update(completed=False, clash=outcome == 'clash', outcome=outcome)
         phases = {}
         if kernel is not None:
+            # The kernel's phase starts are relative to its shift's start, on its clock
+            # (which starts at its reset, kernel_t0); this shift's start from the pull.
+            kernel_start = kernel_t0 + kernel['shift_start_s'] - self.t_start
             for key, value in kernel.items():
                 if key.startswith('phase_start_s.'):
-                    phases[key] = value + kernel_t0   # the kernel's clock starts at its reset
+                    phases[key] = value + kernel_start
                 else:
                     report[key] = value
         report.update(
@@ -48,7 +51,7 @@ class ShiftRecord:
             delta_omega_at_engage_start_rad_s=self.delta_omega_engage,
             gearbox_energy_balance_error=_balance(self.totals0, totals))
         report.update(phases)
-        report['phase_start_s.shift'] = self.t_start
+        report['shift_start_s'] = self.t_start   # on the gearbox's clock
         return report
 
 
