@@ -11,7 +11,7 @@ and no anchors or aliases (a 1 kB alias bomb would otherwise expand to gigabytes
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping, Optional, Tuple
 
 from synchro_ros import paths
 from synchro_ros.errors import ConfigError, one_line, short_repr
@@ -109,6 +109,24 @@ def _params(mapping: Mapping[str, Any], base: Optional[SynchroParams] = None) ->
         raise ConfigError(f'malformed model parameters: {one_line(err)}') from None
 
 
+def preset_document(path: Path, kind: str) -> Tuple[dict, str]:
+    """
+    Return the top-level mapping of a preset file of ``kind`` and its name for errors.
+
+    :raises ConfigError: for unreadable YAML, a document that is not a mapping or
+        top-level keys other than preset, model, initial and shift
+    """
+    where = short_repr(str(path), 120)
+    doc = load_yaml(path, kind) or {}
+    if not isinstance(doc, dict):
+        raise ConfigError(f'{kind} {where} is not a mapping')
+    unknown = set(map(str, doc)) - {'preset', 'model', 'initial', 'shift'}
+    if unknown:
+        raise ConfigError(f'unknown top-level key(s) in {where}: '
+                          f'{short_repr(sorted(unknown), 200)}')
+    return doc, where
+
+
 def load_preset(name_or_path: str = 'passenger_car',
                 overrides: Optional[Mapping[str, Any]] = None) -> Preset:
     """
@@ -117,14 +135,7 @@ def load_preset(name_or_path: str = 'passenger_car',
     :raises ConfigError: for unreadable YAML, unknown keys or invalid values
     """
     path = preset_path(name_or_path)
-    where = short_repr(str(path), 120)
-    doc = load_yaml(path, 'preset') or {}
-    if not isinstance(doc, dict):
-        raise ConfigError(f'preset {where} is not a mapping')
-    unknown = set(map(str, doc)) - {'preset', 'model', 'initial', 'shift'}
-    if unknown:
-        raise ConfigError(f'unknown top-level key(s) in {where}: '
-                          f'{short_repr(sorted(unknown), 200)}')
+    doc, where = preset_document(path, 'preset')
     params = _params(_section(doc, 'model', where))
     if overrides:
         params = _params(overrides, base=params)

@@ -12,7 +12,7 @@ from typing import Any, Mapping, Optional
 
 from synchro_ros import paths
 from synchro_ros.errors import ConfigError, one_line, short_repr
-from synchro_ros.io.config import _section, load_yaml
+from synchro_ros.io.config import _section, preset_document
 from synchro_ros.model.gearbox_params import GearboxParams
 from synchro_ros.model.gearbox_runner import ShiftPlan
 
@@ -63,14 +63,7 @@ def load_gearbox_preset(name_or_path: str = 'passenger_car_6speed',
     :raises ConfigError: for unreadable YAML, unknown keys or invalid values
     """
     path = gearbox_preset_path(name_or_path)
-    where = short_repr(str(path), 120)
-    doc = load_yaml(path, 'gearbox preset') or {}
-    if not isinstance(doc, dict):
-        raise ConfigError(f'gearbox preset {where} is not a mapping')
-    unknown = set(map(str, doc)) - {'preset', 'model', 'initial', 'shift'}
-    if unknown:
-        raise ConfigError(f'unknown top-level key(s) in {where}: '
-                          f'{short_repr(sorted(unknown), 200)}')
+    doc, where = preset_document(path, 'gearbox preset')
     params = _params(_section(doc, 'model', where))
     if overrides:
         params = _params(overrides, base=params)
