@@ -6,17 +6,19 @@ object ``{"runs": [...], "summary": {...}}`` and nothing else on stdout), and wr
 ``--csv`` (one row per run). A progress bar goes to stderr when it is a terminal.
 Ctrl-C stops the batch, writes what finished and exits with status 130. ``--workers N``
 and ``--dask ADDRESS`` run the batch on local processes or a Dask cluster
-(:mod:`synchro_ros.studies.parallel`), with the same results.
+(:mod:`synchro_ros.studies.parallel`), with the same results. ``--gearbox`` makes each
+run a gearbox shift sequence (:mod:`synchro_ros.cli.batch_gearbox`).
 """
 
 import argparse
 import sys
 from typing import Any, Dict, Optional, Sequence
 
+from synchro_ros.cli import batch_gearbox
 from synchro_ros.cli.args import add_engine_options, add_shift_options, check_budget, \
     shift_setup
 from synchro_ros.errors import ConfigError, SynchroError
-from synchro_ros.studies import batch_runs, parallel
+from synchro_ros.studies import batch_runs, gearbox_batch, parallel
 from synchro_ros.studies.batch_chunks import Chunk
 from synchro_ros.studies.batch_output import Collector
 from synchro_ros.studies.batch_runs import BaseRun, BatchInterrupted, RunOptions
@@ -57,6 +59,7 @@ def add_parsers(subparsers: Any) -> None:
 
 def _add_common(ap: argparse.ArgumentParser) -> None:
     add_shift_options(ap)
+    batch_gearbox.add_options(ap)
     add_engine_options(ap)
     ap.add_argument('--json', action='store_true',
                     help='print only {"runs": [...], "summary": {...}} as JSON')
@@ -89,6 +92,9 @@ def build_specs(command: str, args: argparse.Namespace) -> Sequence[batch_runs.R
 
     :raises ConfigError: for bad parameters, keys or values
     """
+    batch_gearbox.check_mode(args)
+    if args.gearbox:
+        return _gearbox_specs(command, args)
     preset, initial, force = shift_setup(args)
     base = BaseRun(preset.params, initial, force, args.mesh_angle, args.seed)
     if command == 'sweep':
@@ -102,34 +108,50 @@ def build_specs(command: str, args: argparse.Namespace) -> Sequence[batch_runs.R
     return batch_runs.MonteCarloDraws(base, args.runs, args.seed, _parse_vary(args.vary))
 
 
+def _gearbox_specs(command: str, args: argparse.Namespace) -> Sequence[Any]:
+    base = args.gearbox_base = batch_gearbox.base_run(args)
+    if command == 'sweep':
+        gearbox_batch.check_key(base, args.param)
+        return gearbox_batch.sweep_specs(base, args.param, batch_runs.parse_values(args.values))
+    if args.runs > 1_000_000:
+        raise ConfigError(f'--runs = {args.runs} is more than 1000000')
+    return gearbox_batch.GearboxDraws(base, args.runs, args.seed, _parse_vary(args.vary))
+
+
 def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return f'{value:.6g}'
     return '-' if value is None else str(value)
 
 
-def format_table(recs: Sequence[Dict[str, Any]], key: Optional[str]) -> str:
-    """Return one aligned line per run: its swept value and the main figures."""
-    columns = ['run'] + ([key] if key else []) + list(TABLE_KEYS)
+def format_table(recs: Sequence[Dict[str, Any]], key: Optional[str],
+                 keys: Sequence[str] = TABLE_KEYS) -> str:
+    """Return one aligned line per run: its swept value and the main figures (``keys``)."""
+    columns = ['run'] + ([key] if key else []) + list(keys)
     rows = [columns] + [[_fmt(rec.get(c)) for c in columns] for rec in recs]
     widths = [max(len(r[i]) for r in rows) for i in range(len(columns))]
     return '\n'.join('  '.join(cell.rjust(w) for cell, w in zip(row, widths)) for row in rows)
 
 
-def format_summary(summary: Dict[str, Any]) -> str:
-    """Return the Monte Carlo statistics of the main figures as aligned lines."""
+def format_summary(summary: Dict[str, Any], keys: Sequence[str] = SUMMARY_KEYS) -> str:
+    """
+    Return the Monte Carlo statistics of the main figures (``keys``) as aligned lines.
+
+    The mesh situations are counted for runs of one shift (not for gearbox sequences).
+    """
     stats = summary['statistics']
     lines = [f'runs {summary["runs"]}: '
-             + ', '.join(f'{k} {v}' for k, v in sorted(summary['status'].items())),
-             'mesh situations: '
-             + ', '.join(f'{k} {v}' for k, v in sorted(summary['mesh_situation'].items()))]
+             + ', '.join(f'{k} {v}' for k, v in sorted(summary['status'].items()))]
+    if keys is SUMMARY_KEYS or summary['mesh_situation']:
+        lines.append('mesh situations: ' + ', '.join(
+            f'{k} {v}' for k, v in sorted(summary['mesh_situation'].items())))
     for name in ('redrawn', 'clipped'):
         if summary.get(name):
             lines.append(f'{name} draws (refused by the model): ' + ', '.join(
                 f'{k} {v}' for k, v in summary[name].items()))
-    width = max(len(k) for k in SUMMARY_KEYS)
+    width = max(len(k) for k in keys)
     lines.append(f'{"key":<{width}}  ' + '  '.join(f'{s:>11}' for s in batch_runs.STAT_NAMES))
-    for key in SUMMARY_KEYS:
+    for key in keys:
         if key in stats:
             lines.append(f'{key:<{width}}  ' + '  '.join(
                 f'{stats[key][s]:>11.5g}' for s in batch_runs.STAT_NAMES))
@@ -156,15 +178,19 @@ def _emit(command: str, args: argparse.Namespace, total: int, collector: Collect
           interrupted: bool) -> None:
     if args.csv:
         collector.write_csv(args.csv)
+    base = getattr(args, 'gearbox_base', None)
     if command == 'sweep' and args.plot and collector.runs:
         from synchro_ros.plotting import sweep_plot
-        sweep_plot.save(list(collector.records()), args.param, args.metric or None, args.plot)
+        metrics = args.metric or (batch_gearbox.plot_keys(base) if base else None)
+        sweep_plot.save(list(collector.records()), args.param, metrics, args.plot)
     if args.json:
         collector.write_json(sys.stdout, requested_runs=total, interrupted=interrupted)
     elif command == 'sweep':
-        print(format_table(list(collector.records()), args.param))
+        print(format_table(list(collector.records()), args.param,
+                           batch_gearbox.table_keys(base) if base else TABLE_KEYS))
     else:
-        print(format_summary(collector.summary()))
+        print(format_summary(collector.summary(),
+                             batch_gearbox.summary_keys(base) if base else SUMMARY_KEYS))
 
 
 def _execute(prog: str, args: argparse.Namespace, specs: Sequence[batch_runs.RunSpec],

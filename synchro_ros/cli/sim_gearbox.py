@@ -19,8 +19,8 @@ from typing import Any, Dict, List
 from synchro_ros.cli.args import parse_overrides
 from synchro_ros.errors import ConfigError, OutputError, SynchroError
 from synchro_ros.io.gearbox_config import GEARBOX_PRESETS, load_gearbox_preset
-from synchro_ros.model.gearbox_runner import (GearboxRun, parse_shifts, run_shifts, SERIES,
-                                              ShiftPlan)
+from synchro_ros.model.gearbox_runner import (check_plan, GearboxRun, parse_shifts, run_shifts,
+                                              SERIES, ShiftPlan)
 
 TABLE_KEYS = ('outcome', 'synchronizer', 'side', 'delta_omega_at_sync_start_rad_s',
               'pull_out_force_n', 'pull_out_time_s', 'neutral_crossing_time_s',
@@ -77,9 +77,6 @@ def setup(args: argparse.Namespace) -> tuple:
     _finite('--output-speed', speed)
     plan = dict(preset.plan)
     _finite('--throttle', args.throttle)
-    if not 0.0 <= args.throttle <= preset.params.engine.max_torque_nm:
-        raise ConfigError(f'--throttle = {args.throttle} N m is out of range [0, '
-                          f'{preset.params.engine.max_torque_nm}] (model.engine.max_torque_nm)')
     plan['throttle_nm'] = args.throttle
     plan['clutch_level'] = 1.0 if args.clutch_closed else plan.get('clutch_level', 0.0)
     if args.force is not None:
@@ -87,7 +84,9 @@ def setup(args: argparse.Namespace) -> tuple:
         plan['knob_force_n'] = args.force
     if args.mesh_angle is not None:
         _finite('--mesh-angle', args.mesh_angle)
-    return preset, shifts, speed, ShiftPlan(**plan)
+    plan = ShiftPlan(**plan)
+    check_plan(preset.params, plan)
+    return preset, shifts, speed, plan
 
 
 def _finite(name: str, value: float) -> None:

@@ -55,6 +55,15 @@ def _params(mapping: Mapping[str, Any], base: Optional[GearboxParams] = None) ->
         raise ConfigError(f'malformed gearbox parameters: {one_line(err)}') from None
 
 
+def override_params(params: GearboxParams, mapping: Mapping[str, Any]) -> GearboxParams:
+    """
+    Return ``params`` with the ``model.<group>.<name>`` values of ``mapping`` applied.
+
+    :raises ConfigError: for unknown or derived keys and invalid values (one line)
+    """
+    return _params(mapping, base=params)
+
+
 def load_gearbox_preset(name_or_path: str = 'passenger_car_6speed',
                         overrides: Optional[Mapping[str, Any]] = None) -> GearboxPreset:
     """
@@ -73,7 +82,7 @@ def load_gearbox_preset(name_or_path: str = 'passenger_car_6speed',
                           f'{short_repr(sorted(unknown), 200)}')
     params = _params(_section(doc, 'model', where))
     if overrides:
-        params = _params(overrides, base=params)
+        params = override_params(params, overrides)
     shift = _section(doc, 'shift', where)
     bad = sorted(set(map(str, shift)) - set(PLAN_KEYS))
     if bad:

@@ -56,6 +56,28 @@ class ShiftPlan:
                               '0 <= settle_s <= 10 s and 0 <= clutch_time_s <= 2 s')
 
 
+def check_output_speed(output_speed_rad_s: float) -> None:
+    """
+    Check the output shaft speed a sequence starts at.
+
+    :raises ConfigError: unless it is finite and in [0, 2000] rad/s
+    """
+    if not math.isfinite(output_speed_rad_s) or not 0.0 <= output_speed_rad_s <= 2000.0:
+        raise ConfigError(f'--output-speed = {output_speed_rad_s} rad/s is out of range '
+                          '[0, 2000]')
+
+
+def check_plan(params: GearboxParams, plan: ShiftPlan) -> None:
+    """
+    Check a shift plan against the gearbox: the throttle within the engine's torque.
+
+    :raises ConfigError: for a throttle out of [0, model.engine.max_torque_nm]
+    """
+    if not 0.0 <= plan.throttle_nm <= params.engine.max_torque_nm:
+        raise ConfigError(f'--throttle = {plan.throttle_nm} N m is out of range [0, '
+                          f'{params.engine.max_torque_nm}] (model.engine.max_torque_nm)')
+
+
 def parse_shifts(text: str, n_gears: int) -> List[Shift]:
     """
     Parse ``1-2,2-3`` into [(1, 2), (2, 3)]: each shift starts where the last ended.
@@ -131,9 +153,7 @@ def run_shifts(params: GearboxParams, shifts: Sequence[Shift], output_speed_rad_
     """
     if not shifts:
         raise ConfigError('no shifts to run')
-    if not math.isfinite(output_speed_rad_s) or not 0.0 <= output_speed_rad_s <= 2000.0:
-        raise ConfigError(f'--output-speed = {output_speed_rad_s} rad/s is out of range '
-                          '[0, 2000]')
+    check_output_speed(output_speed_rad_s)
     box = Gearbox(params, output_speed_rad_s, gear=shifts[0][0], seed=seed,
                   mesh_angle_rad=mesh_angle_rad)
     recorder = _Recorder() if record else None

@@ -38,9 +38,7 @@ def records(specs: Sequence[Any], reports: Sequence[Report],
     for i, (spec, report) in enumerate(zip(specs, reports), start):
         rec: Dict[str, Any] = {'run': i}
         rec.update(spec.inputs)
-        rec['knob_force_n'] = spec.knob_force_n
-        rec['input_speed_rad_s'] = spec.initial.input_speed_rad_s
-        rec['output_speed_rad_s'] = spec.initial.output_speed_rad_s
+        rec.update(spec.columns())
         rec['status'] = report['outcome'] if report else 'no_report'
         rec.update(report or {'mesh_angle_rad': spec.mesh_angle_rad})
         out.append(rec)

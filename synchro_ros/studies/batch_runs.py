@@ -42,6 +42,12 @@ class RunSpec:
     mesh_angle_rad: float
     inputs: Mapping[str, Any] = field(default_factory=dict)
 
+    def columns(self) -> Dict[str, Any]:
+        """Return the columns of its record after the inputs: knob force and speeds."""
+        return {'knob_force_n': self.knob_force_n,
+                'input_speed_rad_s': self.initial.input_speed_rad_s,
+                'output_speed_rad_s': self.initial.output_speed_rad_s}
+
 
 @dataclass(frozen=True)
 class RunOptions:
@@ -68,7 +74,11 @@ def simulate_one(spec: RunSpec, options: RunOptions) -> Report:
     Simulate one run with the single-run model; return its report or None.
 
     The run stops at the report (no settling time after it: a batch keeps only reports).
+    A run of another kind (a gearbox shift sequence,
+    :class:`synchro_ros.studies.gearbox_batch.GearboxRunSpec`) simulates itself.
     """
+    if not isinstance(spec, RunSpec):
+        return spec.simulate()
     profile = make_profile(options.profile, spec.knob_force_n, options.ramp_rate_n_per_s,
                            options.actuation_mode, options.sleeve_velocity_m_s)
     scenario = Scenario(spec.initial, spec.mesh_angle_rad, 0, options.actuation_mode)
@@ -187,7 +197,7 @@ def sweep_specs(base: BaseRun, key: str, values: Sequence[Any]) -> List[RunSpec]
         fields_ = apply_value(base, key, value)
         mesh = _mesh(base, fields_['params'], fields_['mesh_angle_rad'])
         specs.append(RunSpec(fields_['params'], fields_['initial'], fields_['knob_force_n'],
-                             mesh, {key: _number(value)}))
+                             mesh, {key: as_input(value)}))
     return specs
 
 
@@ -259,16 +269,27 @@ class MonteCarloSlice:
 
     def _value(self, i: int, rng: Any, run: BaseRun, key: str, rel: float,
                out: Drawn) -> Any:
-        nominal = _base_value(self.base, key)
-        for attempt in range(MAX_REDRAWS):
-            value = nominal * (1.0 + rel * float(rng.standard_normal()))
-            try:
-                return value, apply_value(run, key, value)
-            except ConfigError:
-                counts = out.redrawn.setdefault(i, {})
-                counts[key] = counts.get(key, 0) + 1
-        out.clipped.setdefault(i, {})[key] = 1
-        return nominal, apply_value(run, key, nominal)
+        return draw_scattered(i, rng, key, rel, _base_value(self.base, key),
+                              lambda value: apply_value(run, key, value), out)
+
+
+def draw_scattered(i: int, rng: Any, key: str, rel: float, nominal: float,
+                   apply: Callable[[float], Any], out: Drawn) -> Tuple[float, Any]:
+    """
+    Return ``nominal * (1 + rel * N(0, 1))`` and ``apply(value)`` for run ``i``.
+
+    A value ``apply`` refuses (ConfigError) is drawn again (``out.redrawn``), up to
+    MAX_REDRAWS times; then the nominal value is taken (``out.clipped``).
+    """
+    for attempt in range(MAX_REDRAWS):
+        value = nominal * (1.0 + rel * float(rng.standard_normal()))
+        try:
+            return value, apply(value)
+        except ConfigError:
+            counts = out.redrawn.setdefault(i, {})
+            counts[key] = counts.get(key, 0) + 1
+    out.clipped.setdefault(i, {})[key] = 1
+    return nominal, apply(nominal)
 
 
 class MonteCarloDraws:
@@ -290,15 +311,19 @@ class MonteCarloDraws:
                  vary: Mapping[str, float] = None) -> None:
         if runs < 1:
             raise ConfigError(f'--runs = {runs} must be at least 1')
+        self.base, self.runs, self.seed = base, runs, seed
         vary = dict(vary or {})
         for key, rel in vary.items():
-            check_vary(key, rel)
+            self.check_vary(key, rel)
         if seed < 0:
             raise ConfigError(f'--seed = {seed} must not be negative')
         self.vary = tuple(sorted(vary.items()))
-        self.base, self.runs, self.seed = base, runs, seed
         self.redrawn: Dict[int, Dict[str, int]] = {}
         self.clipped: Dict[int, Dict[str, int]] = {}
+
+    def check_vary(self, key: str, rel: float) -> None:
+        """Check one scatter ``key=rel`` (:func:`check_vary`; a gearbox batch: its own)."""
+        check_vary(key, rel)
 
     def __len__(self) -> int:
         """Return the number of runs."""
@@ -342,7 +367,8 @@ def _base_value(base: BaseRun, key: str) -> float:
     return float(getattr(getattr(base.params, group), name))
 
 
-def _number(value: Any) -> Any:
+def as_input(value: Any) -> Any:
+    """Return a swept value for the records: a number if it is one, else as given."""
     try:
         number = float(value)
     except (TypeError, ValueError):
