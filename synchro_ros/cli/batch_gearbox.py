@@ -66,7 +66,7 @@ def check_mode(args: argparse.Namespace) -> None:
         for name, default in _single_defaults().items():
             if getattr(args, name) != default:
                 raise ConfigError(f'{_option(name)} does not apply to gearbox runs '
-                                  '(the preset\'s shift: section drives them)')
+                                  "(the preset's shift: section drives them)")
         return
     given = {'shifts': args.shifts is not None, 'clutch_drag': args.clutch_drag is not None,
              'clutch_closed': args.clutch_closed, 'throttle': args.throttle != 0.0}
