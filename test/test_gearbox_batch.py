@@ -21,10 +21,10 @@ def _main(capsys, *args):
 
 def test_clutch_drag_lengthens_a_downshift_until_it_cannot_synchronize(capsys):
     rc, out, err = _main(capsys, 'sweep', *DOWNSHIFT, '--param', 'model.clutch.drag_torque_nm',
-                         '--values', '0,1,2,3,4.5', '--json')
+                         '--values', '0,1,2,3,4', '--json')
     assert rc == 0, err
     runs = json.loads(out)['runs']
-    assert [r['model.clutch.drag_torque_nm'] for r in runs] == [0, 1, 2, 3, 4.5]
+    assert [r['model.clutch.drag_torque_nm'] for r in runs] == [0, 1, 2, 3, 4]
     engaged, last = runs[:4], runs[4]
     assert all(r['status'] == 'engaged' for r in engaged), runs
     sync = [r['sync_time_s'] for r in engaged]
