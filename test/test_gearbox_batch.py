@@ -1,6 +1,8 @@
 """synchro_sim sweep and montecarlo --gearbox: one gearbox shift sequence per run."""
 
 import json
+import os
+import shlex
 
 import pytest
 from synchro_ros.cli import sim
@@ -8,6 +10,7 @@ from synchro_ros.io.gearbox_config import load_gearbox_preset
 from synchro_ros.model.gearbox_runner import run_shifts, ShiftPlan
 from synchro_ros.studies import gearbox_batch
 
+README = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'README.md')
 DOWNSHIFT = ['--gearbox', '--shifts', '3-2', '--output-speed', '60']
 MC = ['montecarlo', '--gearbox', '--shifts', '1-2,2-3', '--runs', '12', '--seed', '7',
       '--vary', 'model.clutch.drag_torque_nm=0.3', '--vary', 'force=0.1', '--json']
@@ -38,6 +41,38 @@ def test_clutch_drag_lengthens_a_downshift_until_it_cannot_synchronize(capsys):
     # Drag at the idler above the index torque: the ring stays blocked, the lever out.
     assert last['status'] == 'sync_timeout' and last['sync_time_s'] is None
     assert all(r['seed'] == 0 and r['from_gear'] == 3 and r['to_gear'] == 2 for r in runs)
+
+
+def _readme_example():
+    """Return the README's gearbox sweep command and the table printed under it."""
+    with open(README, encoding='utf-8') as text:
+        lines = [line.strip() for line in text]
+    start = [i for i, line in enumerate(lines) if line.startswith('$ synchro_sim sweep --gearbox')]
+    assert len(start) == 1
+    table = []
+    for line in lines[start[0] + 1:]:
+        if not line:
+            break
+        table.append(line.split())
+    return shlex.split(lines[start[0]][2:])[1:], table
+
+
+def _cell(text, approx=False):
+    try:
+        number = float(text)
+    except ValueError:
+        return text
+    return pytest.approx(number, rel=1e-3, abs=1e-9) if approx else number
+
+
+def test_the_readme_gearbox_sweep_prints_its_table(capsys):
+    args, table = _readme_example()
+    rc, out, err = _main(capsys, *args)
+    assert rc == 0, err
+    printed = [line.split() for line in out.splitlines()]
+    assert printed[0] == table[0] and len(printed) == len(table) == 10
+    for row, expected in zip(printed[1:], table[1:]):
+        assert [_cell(c) for c in row] == [_cell(c, approx=True) for c in expected]
 
 
 def test_a_sequence_has_its_report_keys_per_shift(capsys, tmp_path):

@@ -215,7 +215,7 @@ def test_readme_montecarlo_example_redraws_instead_of_aborting(capsys, tmp_path,
 
 
 def test_readme_sweep_example_runs(capsys):
-    args = _readme_command('synchro_sim sweep')
+    args = _readme_command('synchro_sim sweep', 'model.input.inertia_kgm2')
     rc, out, err = _main(capsys, *args)
     assert rc == 0, err
     assert len(json.loads(out)['runs']) == 4
