@@ -129,7 +129,7 @@ def check_key(base: GearboxBase, key: str) -> None:
 
     :raises ConfigError: for anything else
     """
-    if key in RUN_OPTIONS or key.startswith('shift.') and key[6:] in PLAN_FIELDS:
+    if key in RUN_OPTIONS or (key.startswith('shift.') and key[6:] in PLAN_FIELDS):
         return
     if key.startswith('model.'):
         model_value(base.params, key)
