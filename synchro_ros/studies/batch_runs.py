@@ -227,8 +227,30 @@ class Drawn:
     clipped: Dict[int, Dict[str, int]] = field(default_factory=dict)
 
 
+def run_generator(seed: int, i: int) -> np.random.Generator:
+    """Return the generator of Monte Carlo run ``i``: child ``i`` of ``SeedSequence(seed)``."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
+
+
+class RunSlice:
+    """Draws runs ``start`` to ``stop - 1`` with ``_run(i, out)`` (a Monte Carlo slice)."""
+
+    start: int
+    stop: int
+
+    def draw(self) -> Drawn:
+        """Return the runs of this slice, in order."""
+        out = Drawn([])
+        for i in range(self.start, self.stop):
+            out.specs.append(self._run(i, out))
+        return out
+
+    def _run(self, i: int, out: Drawn) -> Any:
+        raise NotImplementedError
+
+
 @dataclass(frozen=True)
-class MonteCarloSlice:
+class MonteCarloSlice(RunSlice):
     """
     Runs ``start`` to ``stop - 1`` of a Monte Carlo batch, drawn where they run.
 
@@ -243,15 +265,8 @@ class MonteCarloSlice:
     start: int
     stop: int
 
-    def draw(self) -> Drawn:
-        """Return the runs of this slice, in order."""
-        out = Drawn([])
-        for i in range(self.start, self.stop):
-            out.specs.append(self._run(i, out))
-        return out
-
     def _run(self, i: int, out: Drawn) -> RunSpec:
-        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(i,)))
+        rng = run_generator(self.seed, i)
         base = self.base
         fraction = float(rng.uniform())
         run = base

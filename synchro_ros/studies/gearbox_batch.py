@@ -20,7 +20,6 @@ from dataclasses import dataclass, field, fields, replace
 import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-import numpy as np
 
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.gearbox_config import override_params
@@ -29,7 +28,8 @@ from synchro_ros.model.gearbox_runner import (check_output_speed, check_plan, ru
                                               Shift, ShiftPlan)
 from synchro_ros.model.mesh_angle import dog_pitch_rad
 from synchro_ros.studies.batch_runs import (as_input, draw_scattered, Drawn,
-                                            MonteCarloDraws, Report)
+                                            MonteCarloDraws, Report, run_generator,
+                                            RunSlice)
 
 RUN_OPTIONS = ('force', 'output_speed', 'mesh_angle')
 PLAN_FIELDS = tuple(f.name for f in fields(ShiftPlan))
@@ -227,7 +227,7 @@ def check_vary(base: GearboxBase, key: str, rel: float) -> None:
 
 
 @dataclass(frozen=True)
-class GearboxSlice:
+class GearboxSlice(RunSlice):
     """Runs ``start`` to ``stop - 1`` of a gearbox Monte Carlo batch, drawn where they run."""
 
     base: GearboxBase
@@ -236,15 +236,8 @@ class GearboxSlice:
     start: int
     stop: int
 
-    def draw(self) -> Drawn:
-        """Return the runs of this slice, in order."""
-        out = Drawn([])
-        for i in range(self.start, self.stop):
-            out.specs.append(self._run(i, out))
-        return out
-
     def _run(self, i: int, out: Drawn) -> GearboxRunSpec:
-        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(i,)))
+        rng = run_generator(self.seed, i)
         run = replace(self.base, seed=int(rng.integers(SEED_RANGE)))
         inputs: Dict[str, Any] = {}
         for key, rel in self.vary:
