@@ -4,6 +4,7 @@ import math
 from typing import Any, Dict
 
 from synchro_ros.errors import ConfigError
+from synchro_ros.model import layout
 
 MIN_RING_STIFFNESS_N_PER_M = 1e6
 MIN_STEP_S = 1e-6            # smallest step cap; stiffer parameters are refused
@@ -209,3 +210,26 @@ def _check_self_locking(p: Any) -> None:
 def _require_order(lo_name: str, lo: float, hi_name: str, hi: float) -> None:
     if not lo < hi:
         raise ConfigError(f'{hi_name} = {hi:.6g} m must exceed {lo_name} = {lo:.6g} m')
+
+
+_last_constants = [(None, None, None)]   # (params, velocity mode, constants) of the last model
+
+
+def model_constants(params: Any, velocity_mode: bool) -> tuple:
+    """
+    Return (``Derived``, smooth and contact substeps, ``P``, ``MU``) of ``params``.
+
+    The parameters are frozen, so models made one after another of the same parameters
+    object (a batch over speeds or mesh angles, a twin's resets) reuse what was derived
+    for the last one.  Each model gets its own copy of ``P`` (a gearbox writes its drag
+    slot); the kernel never writes ``MU``.  The entry is one tuple, read and replaced
+    whole (models may be made in several threads).
+    """
+    last_params, last_mode, constants = _last_constants[0]
+    if last_params is not params or last_mode != velocity_mode:
+        d = Derived(params)
+        constants = (d, *d.steps_s(velocity_mode), layout.pack_params(params, d, velocity_mode),
+                     layout.mu_table(d))
+        _last_constants[0] = (params, velocity_mode, constants)
+    d, h_smooth, h_contact, packed, mu_table = constants
+    return d, h_smooth, h_contact, packed.copy(), mu_table

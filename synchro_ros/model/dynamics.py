@@ -1,13 +1,11 @@
 """
 Equations of motion, one compiled function per phase, with its constraints built in.
 
-``rhs(y, dy, P, MU, M, C, F, A)`` writes the derivative of the whole state vector into
-``dy`` (constrained coordinates follow the bodies they are locked to), the forces of
-physics.md section 3 into ``F`` and what the guards read into ``A``.  The energy
-ledger rows integrate input power and every dissipation, so the balance is checked in
-every run.  ``P`` holds the parameters, ``MU`` the cone friction table, ``M`` the
-modes and ``C`` the command (the arrays and their slots: ``layout``).
-
+``rhs(y, dy, P, MU, M, C, F, A)`` writes the derivative of the whole state into ``dy``
+(constrained coordinates follow the bodies they are locked to), the forces of
+docs/physics.md section 3 into ``F`` and what the guards read into ``A``; the energy
+ledger rows integrate input power and every dissipation.  ``P``: parameters, ``MU``:
+cone friction table, ``M``: modes, ``C``: command (slots: ``layout``).
 ``elastic_linkage``, ``moving_sleeve_mass`` and ``in_dog_contact`` are the rules the
 stored energy (``Synchronizer.energy_j``) shares with the equations of motion.
 """
@@ -386,9 +384,7 @@ def _free_sleeve(y, dy, P, F, A, f_contact):
 @kernel(inline=True)
 def _dog(y, dy, P, MU, M, F, A):
     """Phases 6 to 8: penalty contact of the sleeve teeth with the dog teeth."""
-    z = y[X_SL] - P[Par.X_GEAR_CHAMFER]
-    s = mesh_arc(y, P, M)
-    r = P[Par.R_GEAR]
+    z, s, r = y[X_SL] - P[Par.X_GEAR_CHAMFER], mesh_arc(y, P, M), P[Par.R_GEAR]
     sdot = r * (y[W_O] - y[W_G])
     f_ax, f_s, normal, fric, loss, _ = dog_force(
         P[Par.HALF_PITCH_ARC], P[Par.LAND_HALF], P[Par.BACKLASH_ARC], P[Par.DOG_PASS],

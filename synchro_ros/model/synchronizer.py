@@ -4,12 +4,9 @@ The synchronizer model: a hybrid automaton stepped in exact increments of time.
 ``Synchronizer.step(dt_s, command)`` advances exactly ``dt_s`` of simulated time with
 RK4 substeps no longer than the phase allows, locates every transition inside the
 substep (regula falsi on the guard), switches equations there and continues.  Same
-parameters, commands and mesh angle give the same result.
-
-The continuous part (right-hand sides, guards, substeps, event location) is the
-compiled kernel of ``dynamics``, ``guards`` and ``stepper``, working on the arrays of
-``layout``; this class holds them, runs the event handlers of ``transitions`` and
-keeps the shift report.
+parameters, commands and mesh angle give the same result.  The continuous part is the
+compiled kernel of ``dynamics``, ``guards`` and ``stepper`` on the arrays of ``layout``;
+this class holds them, runs the event handlers of ``transitions`` and keeps the report.
 """
 
 import math
@@ -21,7 +18,7 @@ import numpy as np
 from synchro_ros.errors import ConfigError, ModelFault
 from synchro_ros.model import budget, energy, jit, layout as L, mesh_angle, stepper
 from synchro_ros.model.contact import mesh_arc
-from synchro_ros.model.derived import Derived
+from synchro_ros.model.derived import model_constants
 from synchro_ros.model.dynamics import rhs
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par
 from synchro_ros.model.params import SynchroParams
@@ -56,29 +53,6 @@ def _aux(slot: int) -> property:
     return property(lambda self: float(self.A[slot]))
 
 
-_last_constants = [(None, None, None)]   # (params, velocity mode, constants) of the last model
-
-
-def _constants(params: SynchroParams, velocity_mode: bool) -> tuple:
-    """
-    Return (``Derived``, smooth and contact substeps, ``P``, ``MU``) of ``params``.
-
-    The parameters are frozen, so models made one after another of the same parameters
-    object (a batch over speeds or mesh angles, a twin's resets) reuse what was derived
-    for the last one.  Each model gets its own copy of ``P`` (a gearbox writes its drag
-    slot); the kernel never writes ``MU``.  The entry is one tuple, read and replaced
-    whole (models may be made in several threads).
-    """
-    last_params, last_mode, constants = _last_constants[0]
-    if last_params is not params or last_mode != velocity_mode:
-        d = Derived(params)
-        constants = (d, *d.steps_s(velocity_mode), L.pack_params(params, d, velocity_mode),
-                     L.mu_table(d))
-        _last_constants[0] = (params, velocity_mode, constants)
-    d, h_smooth, h_contact, packed, mu_table = constants
-    return d, h_smooth, h_contact, packed.copy(), mu_table
-
-
 class Synchronizer:
     """
     Six-body synchronizer model with all phases, stepped by the caller.
@@ -104,7 +78,7 @@ class Synchronizer:
             raise ConfigError(f'actuation.mode = {actuation_mode!r} is not one of '
                               "['force', 'velocity']")
         self.velocity_mode = actuation_mode == 'velocity'
-        self.d, self.h_smooth, self.h_contact, self.P, self.MU = _constants(
+        self.d, self.h_smooth, self.h_contact, self.P, self.MU = model_constants(
             self.p, self.velocity_mode)
         self.S = np.empty((stepper.N_SCRATCH, N_STATE))
         jit.compile_once_noting((stepper.advance, stepper.advance_samples, rhs), _warm_up)

@@ -16,8 +16,9 @@ import signal
 from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
 from synchro_ros.studies.batch_output import encode_records, RecordBlock, records
-from synchro_ros.studies.batch_runs import (BatchInterrupted, Drawn, Progress, Report,
-                                            run_many, RunOptions, RunSpec)
+from synchro_ros.studies.batch_runs import (BatchInterrupted, Progress, Report, run_many,
+                                            RunOptions, RunSpec)
+from synchro_ros.studies.run_slices import Drawn
 
 WANTS = ('reports', 'records')
 CHUNKS_PER_WORKER = 8   # a chunk takes 1 / (8 * workers) of the runs left

@@ -22,6 +22,7 @@ from synchro_ros.model.mesh_angle import dog_pitch_rad
 from synchro_ros.model.state import MAX_SPEED_RAD_S
 from synchro_ros.studies.batch_output import (  # noqa: F401 - the outputs, re-exported
     column_names, ProgressBar, records, Report, STAT_NAMES, summarize, to_json, write_csv)
+from synchro_ros.studies.run_slices import Drawn, run_generator, RunSlice
 
 RUN_OPTIONS = ('force', 'input_speed', 'output_speed', 'mesh_angle', 'delta_omega')
 MAX_REDRAWS = 100   # draws of one scattered value before it is clipped to its base value
@@ -216,37 +217,6 @@ def check_vary(key: str, rel: float) -> None:
             raise ConfigError(f'--vary {key}: only real-valued parameters can be scattered')
     if not (math.isfinite(rel) and 0.0 <= rel <= 0.5):
         raise ConfigError(f'--vary {key}={rel}: the relative sigma must be in [0, 0.5]')
-
-
-@dataclass(frozen=True)
-class Drawn:
-    """Runs drawn for a batch: their specs and, per run index, the refused draws per key."""
-
-    specs: List[RunSpec]
-    redrawn: Dict[int, Dict[str, int]] = field(default_factory=dict)
-    clipped: Dict[int, Dict[str, int]] = field(default_factory=dict)
-
-
-def run_generator(seed: int, i: int) -> np.random.Generator:
-    """Return the generator of Monte Carlo run ``i``: child ``i`` of ``SeedSequence(seed)``."""
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
-
-
-class RunSlice:
-    """Draws runs ``start`` to ``stop - 1`` with ``_run(i, out)`` (a Monte Carlo slice)."""
-
-    start: int
-    stop: int
-
-    def draw(self) -> Drawn:
-        """Return the runs of this slice, in order."""
-        out = Drawn([])
-        for i in range(self.start, self.stop):
-            out.specs.append(self._run(i, out))
-        return out
-
-    def _run(self, i: int, out: Drawn) -> Any:
-        raise NotImplementedError
 
 
 @dataclass(frozen=True)

@@ -27,9 +27,8 @@ from synchro_ros.model.gearbox_params import GearboxParams, SIDE_GROUPS
 from synchro_ros.model.gearbox_runner import (check_output_speed, check_plan, run_shifts,
                                               Shift, ShiftPlan)
 from synchro_ros.model.mesh_angle import dog_pitch_rad
-from synchro_ros.studies.batch_runs import (as_input, draw_scattered, Drawn,
-                                            MonteCarloDraws, Report, run_generator,
-                                            RunSlice)
+from synchro_ros.studies.batch_runs import as_input, draw_scattered, MonteCarloDraws, Report
+from synchro_ros.studies.run_slices import Drawn, run_generator, RunSlice
 
 RUN_OPTIONS = ('force', 'output_speed', 'mesh_angle')
 PLAN_FIELDS = tuple(f.name for f in fields(ShiftPlan))
