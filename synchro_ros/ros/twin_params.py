@@ -3,9 +3,8 @@ Parameter table of ``synchro_twin`` and its validation, free of rclpy.
 
 The node declares every entry of :data:`NODE_PARAMS` plus every model parameter of
 :func:`synchro_ros.model.param_specs`. Defaults are layered: built-in (or the preset,
-for ``model.*`` and ``initial.*``), then the params file (``config/synchro_twin.yaml``
-in the ROS ``synchro_twin: ros__parameters:`` layout), then ``--ros-args`` overrides,
-which rclpy applies on top of the declared defaults.
+for ``model.*`` and ``initial.*``), then the params file (``config/synchro_twin.yaml``,
+ROS layout), then ``--ros-args`` overrides, which rclpy applies on top.
 """
 
 from dataclasses import dataclass
