@@ -164,7 +164,8 @@ def test_session_records_refused_when_damaged(car):
     assert gs.decode_command(gs.encode_command((0.0, 1e-3, 1, 2, 0.5, 0))) == \
         (0.0, 1e-3, 1.0, 2.0, 0.5, 0.0)
     for values in ((0.0, 1e-3, 1, 2, 1.5, 0), (0.0, 2.0, 0, 0, 0, 0),
-                   (0.0, 1e-3, math.nan, 0, 0, 0), (0.0,)):
+                   (0.0, 1e-3, math.nan, 0, 0, 0), (0.0,), (0.0, 1e-3, -1e300, 0, 0, 0),
+                   (0.0, 1e-3, 0, gs.MAX_COMMAND_FORCE_N * 1.01, 0, 0)):
         with pytest.raises(SessionFileError):
             gs.decode_command(gs.encode_command(values))
     assert gs.decode_close(gs.encode_close(1.5, 'neutral', None)) == (1.5, 'neutral', None)

@@ -133,6 +133,7 @@ def _cases(bases, tmp_path, count):
         yield i, kind, path, rng
 
 
+@pytest.mark.filterwarnings('error::RuntimeWarning')   # an overflow is a failure too
 def test_fuzz_offline_tools(bases, tmp_path):
     import rclpy   # noqa: F401 - loaded once, outside the per-case alarm
     failures = []

@@ -170,3 +170,14 @@ def test_config_round_trip():
     doc = twin_session.decode_config(data)
     assert doc['params'] == pr.params and doc['initial_state'] == pr.initial
     assert doc['mesh_angle_rad'] is None and doc['time_offset_s'] == 1.5
+
+
+def test_command_records_beyond_what_a_twin_accepts_are_refused():
+    # The offline fuzz's case 158: a knob force of -1e300 in an applied_command record
+    # overflowed the model (a RuntimeWarning) instead of being refused as damage.
+    ok = twin_session.encode_command(0.1, 1e-3, 70.0, 0.0)
+    assert twin_session.decode_command(ok) == (0.1, 1e-3, 70.0, 0.0)
+    for knob, vel in ((-1e300, 0.0), (twin_session.MAX_KNOB_FORCE_N * 1.01, 0.0),
+                      (0.0, -twin_session.MAX_SLEEVE_VELOCITY_M_S * 1.01)):
+        with pytest.raises(SessionFileError, match='beyond what a twin accepts'):
+            twin_session.decode_command(twin_session.encode_command(0.1, 1e-3, knob, vel))

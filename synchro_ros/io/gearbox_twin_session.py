@@ -23,6 +23,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from synchro_ros.errors import ConfigError, one_line, SessionFileError, short_repr
 from synchro_ros.io import cdr
+from synchro_ros.io.twin_session import MAX_KNOB_FORCE_N, MAX_STEP_S, MIN_STEP_S
 from synchro_ros.model.gearbox import Gearbox
 from synchro_ros.model.gearbox_gate import rail_of
 from synchro_ros.model.gearbox_params import GearboxParams
@@ -30,7 +31,10 @@ from synchro_ros.model.state import MAX_SPEED_RAD_S, TH_D, TH_O, V_SL, W_D, W_O,
 
 COMMAND_FIELDS = ('t_start_s', 'dt_s', 'shift_force_n', 'select_force_n', 'clutch',
                   'throttle_nm')
-MIN_STEP_S, MAX_STEP_S = 1e-7, 1.0
+# The actuator's largest shift or select force; with the lever's (at most
+# MAX_KNOB_FORCE_N) the largest force a record may hold: beyond, it is damaged.
+MAX_ACTUATOR_FORCE_N = 1000.0
+MAX_COMMAND_FORCE_N = MAX_KNOB_FORCE_N + MAX_ACTUATOR_FORCE_N
 
 
 def config_topic(node: str) -> str:
@@ -179,7 +183,8 @@ def decode_command(data: bytes) -> Tuple[float, ...]:
     Read a ``gearbox_command`` message.
 
     :raises SessionFileError: unless six finite numbers, ``t_start_s >= 0``, ``dt_s``
-        0 or in [MIN_STEP_S, MAX_STEP_S] and ``clutch`` in [0, 1]
+        0 or in [MIN_STEP_S, MAX_STEP_S], ``clutch`` in [0, 1] and the forces within
+        +-MAX_COMMAND_FORCE_N
     """
     try:
         values = tuple(cdr.decode_float64_array(data))
@@ -188,10 +193,12 @@ def decode_command(data: bytes) -> Tuple[float, ...]:
     if len(values) != len(COMMAND_FIELDS) or not all(math.isfinite(v) for v in values):
         raise SessionFileError(f'gearbox_command {short_repr(values)} is not '
                                f'{len(COMMAND_FIELDS)} finite numbers')
-    t, dt, clutch = values[0], values[1], values[4]
-    if t < 0 or not (dt == 0 or MIN_STEP_S <= dt <= MAX_STEP_S) or not 0 <= clutch <= 1:
-        raise SessionFileError(f'gearbox_command at t = {t:g} s: step {dt:g} s or clutch '
-                               f'{clutch:g} out of range')
+    t, dt, shift_n, select_n, clutch = values[:5]
+    if t < 0 or not (dt == 0 or MIN_STEP_S <= dt <= MAX_STEP_S) or not 0 <= clutch <= 1 \
+            or max(abs(shift_n), abs(select_n)) > MAX_COMMAND_FORCE_N:
+        raise SessionFileError(f'gearbox_command at t = {t:g} s: step {dt:g} s, clutch '
+                               f'{clutch:g} or force {shift_n:g} / {select_n:g} N out of '
+                               'range')
     return values
 
 

@@ -126,6 +126,10 @@ def encode_config(params: SynchroParams, initial: InitialState,
 MAX_STAMP_NS = 2 ** 31 * 10 ** 9   # a header stamp holds int32 seconds
 MIN_STEP_S = 1e-7        # the shortest step a command record may ask for
 MAX_STEP_S = 1.0
+# The largest command the twin can be configured to accept (the upper bounds of
+# command.max_knob_force_n and command.max_sleeve_velocity_m_s): a record beyond is damaged.
+MAX_KNOB_FORCE_N = 1e5
+MAX_SLEEVE_VELOCITY_M_S = 100.0
 ACTUATION_MODES = ('force', 'velocity')
 
 
@@ -206,8 +210,10 @@ def decode_command(data: bytes) -> Tuple[float, float, float, float]:
     """
     Read an ``applied_command`` message: (t_start_s, dt_s, knob_n, velocity_m_s).
 
-    :raises SessionFileError: unless it holds four finite numbers, ``t_start_s >= 0``
-        and ``dt_s`` either 0 (the end mark) or in [MIN_STEP_S, MAX_STEP_S]
+    :raises SessionFileError: unless it holds four finite numbers, ``t_start_s >= 0``,
+        ``dt_s`` either 0 (the end mark) or in [MIN_STEP_S, MAX_STEP_S], and the force
+        and velocity within what the twin can accept (MAX_KNOB_FORCE_N,
+        MAX_SLEEVE_VELOCITY_M_S)
     """
     values = cdr.decode_float64_array(data)
     if len(values) != 4 or not all(math.isfinite(v) for v in values):
@@ -217,6 +223,10 @@ def decode_command(data: bytes) -> Tuple[float, float, float, float]:
     if t < 0 or not (dt == 0 or MIN_STEP_S <= dt <= MAX_STEP_S):
         raise SessionFileError(f'applied_command at t = {t:g} s: step {dt:g} s is not 0 or '
                                f'in [{MIN_STEP_S:g}, {MAX_STEP_S:g}] s')
+    if abs(knob) > MAX_KNOB_FORCE_N or abs(vel) > MAX_SLEEVE_VELOCITY_M_S:
+        raise SessionFileError(f'applied_command at t = {t:g} s: force {knob:g} N or '
+                               f'velocity {vel:g} m/s beyond what a twin accepts '
+                               f'(+-{MAX_KNOB_FORCE_N:g} N, +-{MAX_SLEEVE_VELOCITY_M_S:g} m/s)')
     return t, dt, knob, vel
 
 

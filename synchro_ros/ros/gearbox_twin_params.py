@@ -10,6 +10,8 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 
 from synchro_ros.errors import ConfigError
 from synchro_ros.io.gearbox_config import GEARBOX_PRESETS
+from synchro_ros.io.gearbox_twin_session import MAX_ACTUATOR_FORCE_N
+from synchro_ros.io.twin_session import MAX_KNOB_FORCE_N
 from synchro_ros.model.gearbox_actuator import ActuatorParams
 from synchro_ros.model.state import MAX_SPEED_RAD_S
 from synchro_ros.ros.twin_params import NodeParam, RESET, START
@@ -37,13 +39,13 @@ GEARBOX_PARAMS: Tuple[NodeParam, ...] = (
     NodeParam('command_timeout_s', 0.5, 's', 0.0, 3600.0,
               'lever_force falls back to zero when none arrived for this long; 0 = never',
               applies=START),
-    NodeParam('command.max_lever_force_n', 1000.0, 'N', 1.0, 1e5,
+    NodeParam('command.max_lever_force_n', 1000.0, 'N', 1.0, MAX_KNOB_FORCE_N,
               'lever_force components beyond +-this are rejected', applies=START),
     # The actuator's profile: NaN = the preset's shift plan (shift: knob_force_n, ...).
-    NodeParam('actuator.shift_force_n', math.nan, 'N', 1.0, 1000.0,
+    NodeParam('actuator.shift_force_n', math.nan, 'N', 1.0, MAX_ACTUATOR_FORCE_N,
               'shift actuator: shift-axis force at the knob, pull and push; NaN = the '
               "preset's knob_force_n", applies=START),
-    NodeParam('actuator.select_force_n', math.nan, 'N', 1.0, 1000.0,
+    NodeParam('actuator.select_force_n', math.nan, 'N', 1.0, MAX_ACTUATOR_FORCE_N,
               "shift actuator: select-axis force at the knob; NaN = the preset's",
               applies=START),
     NodeParam('actuator.force_rate_n_per_s', math.nan, 'N/s', 1.0, 1e6,

@@ -17,6 +17,7 @@ from synchro_ros.errors import ConfigError
 from synchro_ros.io.config import load_yaml
 from synchro_ros.io.measured_joints import parse_mapping
 from synchro_ros.io.sensors import PREFIX as SENSORS, SENSOR_PARAMS
+from synchro_ros.io.twin_session import MAX_KNOB_FORCE_N, MAX_SLEEVE_VELOCITY_M_S
 from synchro_ros.model import InitialState, param_specs, ParamSpec, SynchroParams
 from synchro_ros.model.state import MAX_SPEED_RAD_S
 
@@ -82,9 +83,9 @@ NODE_PARAMS: Tuple[NodeParam, ...] = (
               'this', applies=START),
     NodeParam('command_timeout_s', 0.5, 's', 0.0, 3600.0,
               'command falls back to zero when none arrived for this long; 0 = never'),
-    NodeParam('command.max_knob_force_n', 1000.0, 'N', 1.0, 1e5,
+    NodeParam('command.max_knob_force_n', 1000.0, 'N', 1.0, MAX_KNOB_FORCE_N,
               'shift_force commands beyond +-this are rejected; at run time only lowered'),
-    NodeParam('command.max_sleeve_velocity_m_s', 1.0, 'm/s', 1e-3, 100.0,
+    NodeParam('command.max_sleeve_velocity_m_s', 1.0, 'm/s', 1e-3, MAX_SLEEVE_VELOCITY_M_S,
               'sleeve_velocity commands beyond +-this are rejected; at run time only '
               'lowered'),
     NodeParam('command.position_gain_1_s', 40.0, '1/s', 0.1, 1e4,
