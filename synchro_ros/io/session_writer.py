@@ -72,6 +72,7 @@ class SessionWriter:
         self._state = 'new'
         self._error = ''
         self._unflushed_since: Optional[float] = None
+        self._flush_after_s = config.max_loss_s * 0.5
         self._file_start_ns: Optional[int] = None
         self._folder: Optional[Path] = None     # the bag folder, None: plain files
         self._stats: List[rosbag2.FileStats] = []
@@ -199,11 +200,12 @@ class SessionWriter:
         """
         if self._state != 'open':
             raise SessionFileError(self._error or f'session writer is {self._state}')
-        with self._guard():
-            if self._split_due(log_time_ns):
+        try:   # _Guard's rule, inline: this runs for every message (a kHz stream)
+            if self._file_start_ns is None:
+                self._file_start_ns = log_time_ns
+            elif self._split_due(log_time_ns):
                 self._close_file()
                 self._open_file()
-            if self._file_start_ns is None:
                 self._file_start_ns = log_time_ns
             self._stats[-1].note(topic, log_time_ns)
             self._writer.add_message(
@@ -214,8 +216,11 @@ class SessionWriter:
             now = self._clock()
             if self._unflushed_since is None:
                 self._unflushed_since = now
-            elif now - self._unflushed_since >= self._config.max_loss_s * 0.5:
+            elif now - self._unflushed_since >= self._flush_after_s:
                 self._flush()
+        except (OSError, ValueError) as exc:
+            self._raise_failure(exc)
+            raise
 
     def poll(self) -> None:
         """
@@ -224,7 +229,7 @@ class SessionWriter:
         :raises SessionFileError: if writing fails.
         """
         if self._state == 'open' and self._unflushed_since is not None:
-            if self._clock() - self._unflushed_since >= self._config.max_loss_s * 0.5:
+            if self._clock() - self._unflushed_since >= self._flush_after_s:
                 with self._guard():
                     self._flush()
 
@@ -241,6 +246,15 @@ class SessionWriter:
     # -- internals ---------------------------------------------------------------
     def _guard(self) -> '_Guard':
         return _Guard(self)
+
+    def _raise_failure(self, exc: BaseException) -> None:
+        """Fail the writer and raise SessionFileError for an OS or value error; else return."""
+        if not isinstance(exc, (OSError, ValueError)) or isinstance(exc, SessionFileError):
+            return
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        message = f'recording stopped: cannot write {self.path}: {reason}'
+        self._fail(message)
+        raise SessionFileError(message) from exc
 
     def _fail(self, message: str) -> None:
         self._state = 'failed'
@@ -260,8 +274,6 @@ class SessionWriter:
 
     def _split_due(self, log_time_ns: int) -> bool:
         cfg = self._config
-        if self._writer is None or self._file_start_ns is None:
-            return False
         if cfg.split_duration_s > 0 and (
                 log_time_ns - self._file_start_ns >= cfg.split_duration_s * 1e9):
             return True
@@ -333,12 +345,6 @@ class _Guard:
         return None
 
     def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc is None or not isinstance(exc, (OSError, ValueError)):
-            return False
-        if isinstance(exc, SessionFileError):
-            return False
-        path = self._writer.path
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        message = f'recording stopped: cannot write {path}: {reason}'
-        self._writer._fail(message)
-        raise SessionFileError(message) from exc
+        if exc is not None:
+            self._writer._raise_failure(exc)
+        return False
