@@ -424,3 +424,34 @@ def _helper_main() -> None:
 
 if __name__ == '__main__':
     _helper_main()
+
+
+def test_own_messages_are_written_in_order_in_batches_within_the_loss_budget(tmp_path):
+    """write_own batches: in order, kept by stop, and put on disk by the flush timer."""
+    from mcap.reader import make_reader
+    from synchro_ros.io.session_writer import WriterConfig
+    from synchro_ros.ros import session_recorder as sr
+
+    with _private_node('batching') as (node, executor):
+        config = WriterConfig(directory=tmp_path, max_loss_s=0.4, fsync=False,
+                              compression='none')     # the bytes readable on disk
+        recorder = sr.SessionRecorder(node, config, topics=[])
+        path = recorder.start()
+        recorder.add_own_channel('/own', 'std_msgs/msg/String', '[]')
+        data = [struct.pack('<I', 4) + b'm%03d' % i for i in range(sr.OWN_BATCH_MESSAGES + 5)]
+        for i, item in enumerate(data):     # one batch full, five left waiting
+            recorder.write_own('/own', item, 1000 + i)
+        # No later write comes: the flush timer (every max_loss_s / 4) writes the five and
+        # puts them on disk within the budget.
+        deadline = time.monotonic() + 0.4
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        with open(path, 'rb') as stream:
+            on_disk = stream.read()
+        assert all(item in on_disk for item in data)
+        recorder.write_own('/own', data[0], 5000)     # waits in a batch ...
+        recorder.stop()                                # ... which stop writes
+    with open(path, 'rb') as stream:
+        got = [(m.log_time, bytes(m.data)) for _, _, m in make_reader(stream).iter_messages(
+            log_time_order=False)]
+    assert got == [(1000 + i, item) for i, item in enumerate(data)] + [(5000, data[0])]

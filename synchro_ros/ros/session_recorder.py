@@ -24,6 +24,11 @@ from synchro_ros.io.session_writer import SessionWriter, WriterConfig
 
 SUBSCRIPTION_DEPTH = 1000  # deep queue: a 1 kHz topic survives a ~1 s executor stall
 DRAIN_MAX = 100  # messages taken in one callback beyond the one it was called for
+# The node's own messages (write_own) go to the writer in batches of up to this many, or
+# this old [s] (at most max_loss_s / 8): the writer's Python runs warm on a batch, about
+# 7 us a message less than one at a time between the model's steps (bench_mcap_writer).
+OWN_BATCH_MESSAGES = 64
+OWN_BATCH_S = 0.02
 
 
 def _duration_ns(duration: object) -> int:
@@ -117,6 +122,10 @@ class SessionRecorder:
         self._state = 'idle'
         self._error = ''
         self._files: List = []
+        # The node's own messages are written in batches (see write_own), each batch at
+        # most this old, so the writer's loss budget still holds.
+        self._pending: List[tuple] = []
+        self._batch_ns = round(min(OWN_BATCH_S, config.max_loss_s / 8.0) * 1e9)
 
     def _resolve(self, topic: str) -> str:
         try:
@@ -185,6 +194,9 @@ class SessionRecorder:
         self._teardown()
         with self._lock:
             if self._writer is not None and self._state == 'recording':
+                self._write_pending()
+                if self._state != 'recording':
+                    return self.files
                 try:
                     self._writer.finish()
                 except SessionFileError as exc:
@@ -235,6 +247,8 @@ class SessionRecorder:
             if self._state != 'recording':
                 return
             try:
+                if self._write_pending():   # the tick that would have is late or stopped
+                    self._writer.flush()
                 self._writer.poll()
             except SessionFileError as exc:
                 self._fail(exc)
@@ -274,6 +288,9 @@ class SessionRecorder:
         """
         Append a message to a channel of :meth:`add_own_channel`; failures fail the session.
 
+        The message waits in a batch (:data:`OWN_BATCH_MESSAGES`, :data:`OWN_BATCH_S`)
+        that the next call, the flush timer or :meth:`stop` writes, in order.
+
         :param topic: the registered channel.
         :param data: exact CDR bytes.
         :param log_time_ns: log time [ns]; the recorder's time source if None.
@@ -282,10 +299,21 @@ class SessionRecorder:
         with self._lock:
             if self._state != 'recording':
                 return
-            try:
+            pending = self._pending
+            pending.append((topic, data, log_time_ns))
+            if len(pending) >= OWN_BATCH_MESSAGES or \
+                    log_time_ns - pending[0][2] >= self._batch_ns:
+                self._write_pending()
+
+    def _write_pending(self) -> bool:
+        """Write the batch of own messages (lock held); False if none was waiting."""
+        pending, self._pending = self._pending, []
+        try:
+            for topic, data, log_time_ns in pending:
                 self._writer.add_message(topic, data, log_time_ns)
-            except SessionFileError as exc:
-                self._fail(exc)
+        except SessionFileError as exc:
+            self._fail(exc)
+        return bool(pending)
 
     def _subscribe(self, topic: str, type_name: str) -> None:
         offers = [info.qos_profile for info in self._node.get_publishers_info_by_topic(topic)]
