@@ -17,12 +17,13 @@ Prints, measured side by side in one run:
 - the real-time factor while another process floods ``shift_force``.
 
 ``--load N`` runs N busy-loop processes beside the twin for the whole benchmark (a
-loaded machine, reproducibly); ``--only latency`` (or ``burst``) measures that alone.
+loaded machine, reproducibly); ``--only latency`` (or ``burst``, or ``cpu``: the CPU
+comparisons) measures that alone.
 
 Run: ``AMENT_PREFIX_PATH=.venv ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=85
 .venv/bin/python benchmarks/bench_twin.py [--rtf-duration 30] [--duration-1k 60]
 [--window 10] [--rounds 2] [--load N]
-[--only latency|burst]``. The machine load is printed with the figures.
+[--only latency|burst|cpu]``. The machine load is printed with the figures.
 """
 
 import argparse
@@ -339,7 +340,8 @@ def main() -> int:
                         help='interleaved rounds of the CPU comparisons')
     parser.add_argument('--load', type=int, default=0,
                         help='busy-loop processes beside the twin')
-    parser.add_argument('--only', choices=['latency', 'burst'], help='only this measurement')
+    parser.add_argument('--only', choices=['latency', 'burst', 'cpu'],
+                        help='only this measurement')
     parser.add_argument('--bare-publisher', nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.bare_publisher:
@@ -384,6 +386,20 @@ def run_all(args: argparse.Namespace) -> int:
     if args.only == 'burst':
         print_burst(args.window)
         return 0
+    if args.only == 'cpu':
+        print_cpu(args.window, args.rounds)
+        return 0
+    rtfs = print_realtime(args)
+    print_cpu(args.window, args.rounds)
+    print_latency(args.latency_samples)
+    print_burst(args.window)
+    if statistics.fmean(rtfs) < 0.99:
+        print('note: the twin fell behind real time on this machine', flush=True)
+    return 0
+
+
+def print_realtime(args: argparse.Namespace) -> List[float]:
+    """Print real-time factor and publish intervals at 500 Hz and 1 kHz; return the rtfs."""
     r = measure_stream(twin_cmd('/bench500', 'publish_rate_hz:=500'), '/bench500/joint_states',
                        args.rtf_duration)
     print(f'real-time factor over {args.rtf_duration:g} s at 500 Hz: {r["rtf"]:.4f} '
@@ -405,7 +421,12 @@ def run_all(args: argparse.Namespace) -> int:
     print(f'1 kHz publish interval at the twin itself: p50 {inside["p50_ms"]:.3f} ms, p99 '
           f'{inside["p99_ms"]:.3f} ms, max {inside["max_ms"]:.1f} ms (goal p99 <= 2 ms)',
           flush=True)
-    cpu = compare_cpu(args.window, args.rounds)
+    return [r['rtf'], twin['rtf']]
+
+
+def print_cpu(window_s: float, rounds: int) -> None:
+    """Print the CPU of the twin against the bare publishers and with recording on."""
+    cpu = compare_cpu(window_s, rounds)
     plain, rec = cpu['twin'], cpu['twin, recording']
     for name in ('bare, rclpy timer', 'bare, stepping thread'):
         bare = cpu[name]
@@ -417,11 +438,6 @@ def run_all(args: argparse.Namespace) -> int:
           f'{rec["cpu"] / plain["cpu"] - 1:+.1%} against the twin without (goal <= +30 %), '
           f'{100 * (rec["cpu"] - plain["cpu"]):+.1f} points; rtf {rec["rtf"]:.4f}, p99 '
           f'{rec["p99_ms"]:.3f} ms, {rec["mb"]:.1f} MB written; load {load()}', flush=True)
-    print_latency(args.latency_samples)
-    print_burst(args.window)
-    if statistics.fmean([r['rtf'], twin['rtf']]) < 0.99:
-        print('note: the twin fell behind real time on this machine', flush=True)
-    return 0
 
 
 def load() -> str:
