@@ -222,3 +222,35 @@ def test_cold_cache_is_announced_once_with_the_compile_time(tmp_path, monkeypatc
     monkeypatch.setattr(jit, '_first_use_checked', False)
     jit.compile_once_noting(warm, lambda: compiled.append(1))    # warm: silent
     assert compiled == [1] and capsys.readouterr().err == ''
+
+
+def test_the_cached_kernel_loads_without_numba_registries():
+    # numba's target refresh before a cache load imports its registries (numba.np.*,
+    # scipy.linalg through the BLAS check): 0.15-0.35 s a start for nothing (jit.py).
+    code = ('import sys; from synchro_ros.model.simulate import warm_up; warm_up(); '
+            "print(sorted(m for m in ('numba.np.arraymath', 'scipy.linalg') "
+            'if m in sys.modules))')
+    for _ in range(2):    # the first run compiles if the cache is cold
+        out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                             timeout=600)
+        assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == '[]'
+
+
+def test_a_compile_after_a_registry_free_cache_load_works(tmp_path):
+    # A cached kernel function loaded without the registries, then one compiled that
+    # needs them (an array method): numba's compiler refreshes the target itself.
+    (tmp_path / 'kern.py').write_text(
+        'from synchro_ros.model.jit import kernel\n\n\n'
+        '@kernel\ndef twice(x):\n    return 2.0 * x\n\n\n'
+        '@kernel\ndef total(a):\n    return a.sum()\n')
+    run = ('import sys, numpy as np, kern; print(kern.twice(1.5)); '
+           "'--sum' in sys.argv and print(sum(kern.twice.stats.cache_hits.values()), "
+           "kern.total(np.arange(4.0)), 'numba.np.arraymath' in sys.modules)")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path)] + sys.path))
+    outs = [subprocess.run([sys.executable, '-c', run] + args, capture_output=True,
+                           text=True, timeout=300, env=env, cwd=tmp_path)
+            for args in ([], ['--sum'])]
+    assert [o.returncode for o in outs] == [0, 0], outs[1].stderr
+    assert outs[1].stdout.split() == ['3.0', '1', '6.0', 'True']   # loaded, then compiled
+    assert list((tmp_path / '__pycache__').glob('kern.twice-*.nbi'))

@@ -120,5 +120,31 @@ def kernel(fn: Callable = None, inline: bool = False) -> Callable:
         return lambda f: kernel(f, inline)
     if _njit is None:
         return fn
-    return _njit(cache=True, error_model='numpy', nogil=True, _nrt=False,
-                 inline='always' if inline else 'never')(fn)
+    dispatcher = _njit(cache=True, error_model='numpy', nogil=True, _nrt=False,
+                       inline='always' if inline else 'never')(fn)
+    _load_without_registries(dispatcher)
+    return dispatcher
+
+
+def _load_without_registries(dispatcher) -> None:
+    """
+    Let ``dispatcher`` load its cached machine code without numba's typing registries.
+
+    numba refreshes its CPU target before loading a cached function: it imports and
+    installs every implementation it has (numba.np, numba.typed, ... and, through its
+    BLAS check, scipy.linalg when scipy is installed), 0.15 s of CPU without scipy and
+    0.35 s with it, for code that is already compiled. Loading needs none of them: the
+    cached object is linked machine code, the C helpers are mapped when the target is
+    made, and the kernel uses no reference counting (``_nrt=False``). A compile (a cold
+    cache or a new signature) still refreshes the target first: numba's compiler does
+    it itself. numba's private names; without them, numba's own loading.
+    """
+    cache = getattr(dispatcher, '_cache', None)
+    if not all(hasattr(cache, name) for name in ('_load_overload',
+                                                 '_guard_against_spurious_io_errors')):
+        return
+
+    def load_overload(sig, target_context):
+        with cache._guard_against_spurious_io_errors():
+            return cache._load_overload(sig, target_context)
+    cache.load_overload = load_overload
