@@ -3,7 +3,8 @@ What every ``synchro_*`` executable shares at the console (standard library only
 
 :class:`Parser` is the argument parser of every executable (offline and ROS alike):
 its errors are one line on stderr and exit status 2. :func:`pipe_safe` ends a
-``main`` quietly when its reader closed stdout.
+``main`` quietly when its reader closed stdout. :func:`one_blas_thread` is run by the
+executables' packages (``synchro_ros.cli``, ``synchro_ros.ros``) before numpy loads.
 """
 
 import argparse
@@ -13,6 +14,7 @@ import sys
 from typing import Callable, Optional, Sequence
 
 Main = Callable[[Optional[Sequence[str]]], int]
+BLAS_THREAD_VARIABLES = ('OPENBLAS_NUM_THREADS', 'GOTO_NUM_THREADS', 'OMP_NUM_THREADS')
 
 
 class Parser(argparse.ArgumentParser):
@@ -45,3 +47,16 @@ def pipe_safe(main: Main) -> Main:
                 sys.stdout = None
             return 0
     return wrapper
+
+
+def one_blas_thread() -> None:
+    """
+    Ask numpy's OpenBLAS for one thread, unless the environment already chose.
+
+    No executable of ours does multi-threaded linear algebra (the kernel is numba, the
+    batches use processes), and OpenBLAS starting its pool of one thread a core costs
+    every process start about 60 ms (``import numpy`` 0.13 -> 0.07 s of CPU here). A
+    process that loaded numpy before keeps its pool: the variable is read at load.
+    """
+    if not any(name in os.environ for name in BLAS_THREAD_VARIABLES):
+        os.environ['OPENBLAS_NUM_THREADS'] = '1'

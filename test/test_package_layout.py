@@ -9,13 +9,15 @@ import ast
 import importlib.metadata
 import importlib.util
 import json
+import os
 import pathlib
+import subprocess
 import sys
 import xml.etree.ElementTree as ElementTree
 
 import pytest
 import synchro_ros
-from synchro_ros import paths
+from synchro_ros import console, paths
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 ROS_REQUIREMENT_PREFIXES = ('ros-', 'rclpy', 'rosidl', 'ament', 'std-msgs', 'std_msgs')
@@ -73,6 +75,22 @@ def test_console_script_target_exists(name: str) -> None:
     assert spec is not None, f'{name}: module {module_name} does not exist'
     source = pathlib.Path(spec.origin).read_text(encoding='utf-8')
     assert f'def {function}(' in source, f'{name}: {module_name} has no {function}()'
+
+
+@pytest.mark.parametrize('chosen', [None, 'OMP_NUM_THREADS'])
+def test_executables_start_openblas_with_one_thread_unless_told(chosen: str) -> None:
+    """Check the executables' packages ask for one BLAS thread before numpy loads."""
+    packages = {target.split(':')[0].rsplit('.', 1)[0] for target in
+                _console_scripts().values()}
+    assert packages == {'synchro_ros.cli', 'synchro_ros.ros'}
+    env = {k: v for k, v in os.environ.items() if k not in console.BLAS_THREAD_VARIABLES}
+    if chosen:
+        env[chosen] = '2'
+    code = ('import os, sys, synchro_ros.cli, synchro_ros.ros; '
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'), 'numpy' in sys.modules)")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         env=env, cwd=REPO_ROOT, timeout=60, check=True)
+    assert out.stdout.split() == [str(None if chosen else 1), 'False']
 
 
 def _installed_distribution() -> importlib.metadata.Distribution:
