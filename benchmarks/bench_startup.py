@@ -9,17 +9,26 @@ Prints the median over ``--runs`` of:
   kernel), beyond the import;
 - ``synchro_sim``: one default shift, process start to exit (wall, and CPU time, which
   the machine's load moves less);
-- ``twin ready``: ``synchro_twin`` process start to the first ``joint_states`` a probe
-  receives (``--no-twin`` skips it);
+- ``twin publishing``: ``synchro_twin`` process start to its first ``joint_states``
+  publish (wall, and the twin's CPU time by then), what the twin itself takes;
+- ``twin ready``: process start to the first ``joint_states`` a probe receives, the
+  probe started just before the twin (a viewer already open): the above plus DDS
+  discovery, which is bimodal here. A running participant learns of a new one either
+  at once or only at its own next announcement (Fast DDS: every 3 s), so some runs
+  wait about 2.5 s more (counted as ``discovery waits``). ``--no-twin`` skips the twin;
 
-and which heavy modules the kernel load pulled in (scipy: numba's BLAS check), each
-against its goal (synchro_sim <= 0.8 s, twin <= 2 s) as a ratio. Run from any
+and which heavy modules the kernel load pulled in (``numba.np.arraymath``: numba's
+registries, which the kernel's cache loads skip, see ``model/jit.py``; scipy: numba's
+BLAS check, run by those registries), each against its goal (synchro_sim <= 0.8 s,
+twin <= 2 s) as a ratio. Run from any
 directory: every child runs with ``-P`` from ``/``, so the installed copy is measured.
 Twice: as installed here, and with scipy and coverage hidden from the children (what a
 venv from requirements.txt is: scipy is only for the benchmarks, coverage comes with
-the dev tools; numba imports both when they are there, scipy for its BLAS check).
+the dev tools; numba imports both at its own import when they are there).
 
-    python benchmarks/bench_startup.py [--runs 5] [--no-twin]
+``--python`` measures another venv's installed copy (before/after comparisons).
+
+    python benchmarks/bench_startup.py [--runs 5] [--no-twin] [--python PYTHON]
 """
 
 import argparse
@@ -30,8 +39,20 @@ import subprocess
 import sys
 import time
 
-GOALS_S = {'synchro_sim': 0.8, 'synchro_sim CPU': 0.8, 'twin ready': 2.0}
+GOALS_S = {'synchro_sim': 0.8, 'synchro_sim CPU': 0.8, 'twin publishing': 2.0,
+           'twin ready': 2.0}
 PY = [sys.executable, '-P']
+# Prefixed to the twin's command: reports its first joint_states publish on stderr.
+FIRST_PUBLISH = """import os, time, rclpy.publisher
+_publish = rclpy.publisher.Publisher.publish
+def _first(self, msg):
+    if self.topic_name.endswith('/joint_states'):
+        os.write(2, f'FIRST_PUBLISH {time.time()!r} {time.process_time()!r}\\n'.encode())
+        rclpy.publisher.Publisher.publish = _publish
+    _publish(self, msg)
+rclpy.publisher.Publisher.publish = _first
+"""
+DISCOVERY_WAIT_S = 1.0   # twin ready - twin publishing above this: a missed announcement
 
 
 def _timed(cmd) -> float:
@@ -65,12 +86,17 @@ VARIANTS = (('as installed', ''),
 KERNEL = ('import time, sys; t = time.perf_counter(); import synchro_ros.cli.sim; '
           'u = time.perf_counter(); from synchro_ros.model.simulate import warm_up; '
           'warm_up(); v = time.perf_counter(); '
-          "print(u - t, v - u, ','.join(m for m in ('scipy', 'coverage', 'rclpy') "
-          'if sys.modules.get(m) is not None))')
+          "print(u - t, v - u, ','.join(m for m in ('scipy', 'coverage', 'rclpy', "
+          "'numba.np.arraymath') if sys.modules.get(m) is not None))")
 
 
-def twin_ready_s(prefix: str) -> float:
-    """Return the time from starting synchro_twin to the first joint_states received."""
+def twin_ready_s(prefix: str) -> tuple:
+    """
+    Start synchro_twin; return when it first published and when a probe first received.
+
+    :return: (process start to the first ``joint_states`` publish [s], the twin's CPU
+        time by then [s], process start to the first one received [s]); NaN if none.
+    """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
@@ -81,26 +107,31 @@ def twin_ready_s(prefix: str) -> float:
     node.create_subscription(JointState, '/bench_startup/joint_states', got.append, 10)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    start = time.perf_counter()
-    proc = subprocess.Popen(_main_of('synchro_ros.ros.twin_main', prefix, '--ros-args', '-r',
-                                     '__ns:=/bench_startup'), cwd='/',
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall_start, start = time.time(), time.perf_counter()
+    proc = subprocess.Popen(_main_of('synchro_ros.ros.twin_main', prefix + FIRST_PUBLISH,
+                                     '--ros-args', '-r', '__ns:=/bench_startup'), cwd='/',
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         while not got and time.perf_counter() - start < 60.0:
             executor.spin_once(timeout_sec=0.005)
-        return time.perf_counter() - start if got else float('nan')
+        ready = time.perf_counter() - start if got else float('nan')
     finally:
         proc.terminate()
-        proc.wait(timeout=20)
+        err = proc.communicate(timeout=20)[1]
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+    first = [line.split()[1:] for line in err.splitlines() if line.startswith('FIRST_PUBLISH')]
+    if not first:
+        return float('nan'), float('nan'), ready
+    return float(first[0][0]) - wall_start, float(first[0][1]), ready
 
 
 def measure(prefix: str, runs: int, twin: bool) -> tuple:
     """Return the samples of every row and the heavy modules the kernel pulled in."""
     rows = {'python': [], 'import cli': [], 'kernel load': [], 'synchro_sim': [],
-            'synchro_sim CPU': [], 'twin ready': []}
+            'synchro_sim CPU': [], 'twin publishing': [], 'twin publishing CPU': [],
+            'twin ready': []}
     pulled = ''
     for _ in range(runs):
         rows['python'].append(_timed(PY + ['-c', prefix + 'pass']))
@@ -110,7 +141,10 @@ def measure(prefix: str, runs: int, twin: bool) -> tuple:
         rows['synchro_sim'].append(_timed(_main_of('synchro_ros.cli.sim', prefix)))
         rows['synchro_sim CPU'].append(_cpu_s(_main_of('synchro_ros.cli.sim', prefix)))
         if twin:
-            rows['twin ready'].append(twin_ready_s(prefix))
+            published, cpu, ready = twin_ready_s(prefix)
+            rows['twin publishing'].append(published)
+            rows['twin publishing CPU'].append(cpu)
+            rows['twin ready'].append(ready)
     return rows, pulled
 
 
@@ -119,20 +153,27 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--runs', type=int, default=5)
     parser.add_argument('--no-twin', action='store_true')
+    parser.add_argument('--python', metavar='PYTHON', default=sys.executable,
+                        help="the interpreter of the venv to measure (default this one)")
     args = parser.parse_args()
-    print(f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores, '
+    PY[0] = args.python
+    print(f'{args.python}: load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores, '
           f'{args.runs} runs, medians')
     for variant, prefix in VARIANTS:
         rows, pulled = measure(prefix, args.runs, not args.no_twin)
         print(f'-- {variant} (modules loaded with the kernel: '
-              f'{pulled or "none of scipy, coverage, rclpy"})')
+              f'{pulled or "none of scipy, coverage, rclpy, numba.np.arraymath"})')
         for name, values in rows.items():
             if not values:
                 continue
             med = statistics.median(values)
             goal = GOALS_S.get(name)
             extra = f'  goal {goal:g} s, ratio {med / goal:.2f}' if goal else ''
-            print(f'{name:15s} {med:7.3f} s  (min {min(values):.3f}){extra}')
+            print(f'{name:19s} {med:7.3f} s  (min {min(values):.3f}){extra}')
+        waits = [r - p for p, r in zip(rows['twin publishing'], rows['twin ready'])]
+        if waits:
+            print(f'discovery waits     {sum(w > DISCOVERY_WAIT_S for w in waits)} of '
+                  f'{len(waits)} runs (twin ready - twin publishing > {DISCOVERY_WAIT_S:g} s)')
 
 
 if __name__ == '__main__':
