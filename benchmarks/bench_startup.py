@@ -154,7 +154,7 @@ def main() -> None:
     parser.add_argument('--runs', type=int, default=5)
     parser.add_argument('--no-twin', action='store_true')
     parser.add_argument('--python', metavar='PYTHON', default=sys.executable,
-                        help="the interpreter of the venv to measure (default this one)")
+                        help='the interpreter of the venv to measure (default this one)')
     args = parser.parse_args()
     PY[0] = args.python
     print(f'{args.python}: load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores, '
