@@ -175,6 +175,7 @@ class Peak(Slots):
     BUMP_LAST_N = auto()  # that force at the end of the last two contact substeps [N]
     BUMP_PREV_N = auto()
     BUMP_LAST_H = auto()  # and the length of the last of them [s]
+    BUMP_ROW = auto()     # 0 or 1: the scratch row (after _YS0) of the next substep's start
     POWER_W = auto()      # peak cone friction power [W]
     TEMP_MAX_K = auto()   # highest ring temperature [K]
 

@@ -162,27 +162,36 @@ def _bump_in(y0, h, P, MU, M, C, F, A, S):
 
 
 @kernel
+def _bump_search(y, h, h0, y_s0, y_s1, P, MU, M, C, F, A, S):
+    """Return the largest tooth force in the substeps from ``y_s0`` and ``y_s1``; F, A at y."""
+    peak = max(_bump_in(y_s0, h0, P, MU, M, C, F, A, S), _bump_in(y_s1, h, P, MU, M, C, F, A, S))
+    rhs(y, S[_DY], P, MU, M, C, F, A)   # F, A and the next first stage at y again
+    return peak
+
+
+@kernel(inline=True)
 def _bump_peak(y, h, P, MU, M, C, F, A, PK, S):
     """
     Update the second-bump peak with the force at the substep end ``y``.
 
     The force at the substep ends misses the peak between them: where the end before
     this one is a local maximum and the highest yet, the peak is searched inside the
-    two substeps around it (from their start states, kept in ``S``).
+    two substeps around it (from their start states, kept in ``S``: this substep's in
+    row ``_YS0 + PK[BUMP_ROW]``, the last one's in the other).
     """
     f0, f1, f2 = PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], F[Force.GEAR_TOOTH_AXIAL_N]
     h0 = PK[Peak.BUMP_LAST_H]
+    row = int(PK[Peak.BUMP_ROW])
     peak = max(PK[Peak.BUMP_N], f2)
     if h0 > 0.0 and f1 > 0.0 and f1 >= f0 and f1 > f2 and f1 >= PK[Peak.BUMP_N]:
-        peak = max(peak, _bump_in(S[_YS0], h0, P, MU, M, C, F, A, S),
-                   _bump_in(S[_YS1], h, P, MU, M, C, F, A, S))
-        rhs(y, S[_DY], P, MU, M, C, F, A)   # F, A and the next first stage at y again
+        peak = max(peak, _bump_search(y, h, h0, S[_YS1 - row], S[_YS0 + row], P, MU, M, C,
+                                      F, A, S))
     PK[Peak.BUMP_N] = peak
     PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], PK[Peak.BUMP_LAST_H] = f1, f2, h
-    _copy(S[_YS0], S[_YS1])
+    PK[Peak.BUMP_ROW] = 1 - row   # the next substep's start goes to the other row
 
 
-@kernel
+@kernel(inline=True)
 def _after_substep(y, h, P, MU, M, C, F, A, PK, S):
     """Update the shift's peaks, apply the quasi-static ring deflection; True if y moved."""
     phase = int(M[Mode.PHASE])
@@ -294,7 +303,7 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
             _copy(k1, S[_DY])
         contact = in_dog_contact(phase)
         if contact:
-            _copy(S[_YS1], y)   # the substep's start, for the second-bump peak
+            _copy(S[_YS0 + int(PK[Peak.BUMP_ROW])], y)   # its start, for the second-bump peak
         h = min(t_end - t, h_contact if contact else h_smooth, dynamic_step(y, P, M, F))
         rk4(y, h, k1, P, MU, M, C, F, A, S, S[_Y1])
         hit, h = _first_crossing(y, h, guards, P, MU, M, C, F, A, S)
