@@ -261,6 +261,22 @@ def test_stiff_settings_cap_the_step_and_stay_stable(over):
     assert Derived(pr.params).steps_s()[0] < pr.params.numerics.max_step_s
 
 
+def test_a_held_sleeve_steps_with_the_fork_mass_alone():
+    # The truck's elastic linkage caps the step of a moving sleeve (reduced mass of fork
+    # and sleeve) below 1 ms; held in synchronization, the fork moves alone: 1 ms.
+    pr = load_preset('heavy_truck')
+    smooth, _, held = Derived(pr.params).steps_s()
+    assert smooth < held == pr.params.numerics.max_step_s
+    sync = Synchronizer(pr.params, pr.initial, 0.05)
+    counts = []
+    while sync.phase != Phase.RING_UNBLOCKING:
+        start = sync.phase
+        res = sync.step(1e-3, Command(pr.knob_force_n))
+        if start == res.phase == Phase.SYNCHRONIZATION and not res.events:
+            counts.append(res.substeps)
+    assert len(counts) > 100 and counts.count(1) >= len(counts) - 2   # was 2 each
+
+
 def test_driver_profile_can_be_reused_for_a_second_run():
     pr = load_preset('passenger_car')
     driver = DriverProfile(70.0)

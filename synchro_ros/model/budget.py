@@ -14,7 +14,6 @@ from typing import Any, List, Optional
 import numpy as np
 
 from synchro_ros.model import stepper
-from synchro_ros.model.dynamics import in_dog_contact
 from synchro_ros.model.invariants import Checker
 
 SUBSTEP_BUDGET_PER_S = 2e6
@@ -68,7 +67,7 @@ def substep_end(sync: Any, t_end: float) -> float:
     """Return where the next kernel call stops: ``t_end``, or one substep in debug mode."""
     if sync.checker is None:
         return t_end
-    h = sync.h_contact if in_dog_contact(int(sync.phase)) else sync.h_smooth
+    h = stepper.phase_step(int(sync.phase), sync.h_smooth, sync.h_contact, sync.h_held)
     return min(t_end, sync.t + h)
 
 

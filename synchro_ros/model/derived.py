@@ -8,6 +8,7 @@ from synchro_ros.model import layout
 
 MIN_RING_STIFFNESS_N_PER_M = 1e6
 MIN_STEP_S = 1e-6            # smallest step cap; stiffer parameters are refused
+RESOLVED_RATE_STEP = 0.25    # h*|lambda| of a fork transient the held step resolves
 SMOOTH_OMEGA_RAD_S = 0.05    # regularisation of rotational Coulomb drag (as ``dynamics``)
 
 
@@ -91,13 +92,17 @@ class Derived:
 
     def steps_s(self, velocity_mode: bool = False) -> tuple:
         """
-        Return the largest substeps (smooth phases, dog contact) [s].
+        Return the largest substeps (smooth phases, dog contact, sleeve held) [s].
 
         The parameters' ``numerics`` steps, capped at 2/|lambda| of the stiffest term
         (RK4 is stable below about 2.8): elastic linkage, velocity servo, driveline,
         detent ramp, the viscous and Coulomb drags, the oil film and, in contact, the
-        tooth contact stiffness and damping.  The slip slope of mu is capped by the
-        kernel from the cone force at each substep (``stepper``).
+        tooth contact stiffness and damping.  While the sleeve is held
+        (``stepper.phase_step``) the elastic linkage's spring and damper move the fork
+        alone, so its mode has the fork's mass, not the reduced mass of fork and sleeve
+        (``_held_step_s``; never below the smooth step).  The slip
+        slope of mu is capped by the kernel from the cone force at each substep
+        (``stepper``).
 
         :raises ConfigError: when a term needs steps below ``MIN_STEP_S``
         """
@@ -111,9 +116,25 @@ class Derived:
                               f'the {MIN_STEP_S:g} s minimum: too stiff to integrate')
         contact = rates.pop('model.gear.contact_*')
         smooth = min(self.p.numerics.max_step_s, 2.0 / max(rates.values()))
-        return smooth, min(self.p.numerics.contact_step_s, smooth, 2.0 / contact)
+        return smooth, min(self.p.numerics.contact_step_s, smooth, 2.0 / contact), max(
+            smooth, self._held_step_s(velocity_mode))
 
-    def _rates(self, velocity_mode: bool) -> Dict[str, float]:
+    def _held_step_s(self, velocity_mode: bool) -> float:
+        """
+        Return the largest substep while the sleeve is held (before the smooth one) [s].
+
+        Stable is not enough for the fork: it runs into the blocked sleeve at every
+        blocking, and that transient stepped at 2/|lambda| broke the energy balance (4.6
+        to 7.3 % in three full-range fuzz shifts with a stiff linkage damper).  So the
+        held step resolves it: at most ``RESOLVED_RATE_STEP`` / |lambda| of the fork's
+        mode (the tooth contact has 0.24 at its default step).
+        """
+        rates = self._rates(velocity_mode, sleeve_held=True)
+        fork = rates.pop('model.linkage.stiffness/damping', 0.0)
+        return min(self.p.numerics.max_step_s, 2.0 / max(rates.values()),
+                   RESOLVED_RATE_STEP / fork if fork > 0.0 else math.inf)
+
+    def _rates(self, velocity_mode: bool, sleeve_held: bool = False) -> Dict[str, float]:
         """Return the eigenvalue magnitude of each stiff linear term [1/s], by its keys."""
         p = self.p
         lk, act, dl = p.linkage, p.actuation, p.driveline
@@ -125,7 +146,7 @@ class Derived:
             modes['model.actuation.servo_*'] = (act.servo_stiffness_n_per_m / m_s,
                                                 act.servo_damping_ns_per_m / m_s)
         elif self.elastic_linkage:
-            m_r = 1.0 / (1.0 / m_s + 1.0 / lk.mass_kg)
+            m_r = lk.mass_kg if sleeve_held else 1.0 / (1.0 / m_s + 1.0 / lk.mass_kg)
             modes['model.linkage.stiffness/damping'] = (lk.stiffness_n_per_m / m_r,
                                                         lk.damping_ns_per_m / m_r)
         j_inv = 1.0 / j_hub + 1.0 / dl.inertia_kgm2
@@ -217,7 +238,7 @@ _last_constants = [(None, None, None)]   # (params, velocity mode, constants) of
 
 def model_constants(params: Any, velocity_mode: bool) -> tuple:
     """
-    Return (``Derived``, smooth and contact substeps, ``P``, ``MU``) of ``params``.
+    Return (``Derived``, smooth, contact and held substeps, ``P``, ``MU``) of ``params``.
 
     The parameters are frozen, so models made one after another of the same parameters
     object (a batch over speeds or mesh angles, a twin's resets) reuse what was derived
@@ -231,5 +252,5 @@ def model_constants(params: Any, velocity_mode: bool) -> tuple:
         constants = (d, *d.steps_s(velocity_mode), layout.pack_params(params, d, velocity_mode),
                      layout.mu_table(d))
         _last_constants[0] = (params, velocity_mode, constants)
-    d, h_smooth, h_contact, packed, mu_table = constants
-    return d, h_smooth, h_contact, packed.copy(), mu_table
+    d, h_smooth, h_contact, h_held, packed, mu_table = constants
+    return d, h_smooth, h_contact, h_held, packed.copy(), mu_table

@@ -270,8 +270,24 @@ def dynamic_step(y, P, M, F):
     return max(cap, MIN_STEP_S)
 
 
+@kernel(inline=True)
+def phase_step(phase, h_smooth, h_contact, h_held):
+    """
+    Return the largest substep of ``phase`` (``Derived.steps_s``) [s].
+
+    The dog contact phases take the contact step; the phases that hold the sleeve
+    (neutral, synchronization, engaged, clash: it has no equation of motion there)
+    the held step, whose elastic linkage moves the fork alone.
+    """
+    if in_dog_contact(phase):
+        return h_contact
+    if phase == Phase.NEUTRAL or phase == Phase.SYNCHRONIZATION or phase >= Phase.ENGAGED:
+        return h_held
+    return h_smooth
+
+
 @kernel
-def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
+def advance(y, t, t_end, h_smooth, h_contact, h_held, table, P, MU, M, C, F, A, PK, S):
     """
     Step ``y`` (in place) from ``t`` towards ``t_end``; stop at the first event.
 
@@ -304,7 +320,8 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
         contact = in_dog_contact(phase)
         if contact:
             _copy(S[_YS0 + int(PK[Peak.BUMP_ROW])], y)   # its start, for the second-bump peak
-        h = min(t_end - t, h_contact if contact else h_smooth, dynamic_step(y, P, M, F))
+        h = min(t_end - t, phase_step(phase, h_smooth, h_contact, h_held),
+                dynamic_step(y, P, M, F))
         rk4(y, h, k1, P, MU, M, C, F, A, S, S[_Y1])
         hit, h = _first_crossing(y, h, guards, P, MU, M, C, F, A, S)
         if hit >= 0:
@@ -325,8 +342,8 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
 
 
 @kernel
-def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_contact, table, P,
-                    MU, M, C, F, A, PK, S, T_out, PH_out, Y_out, F_out):
+def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_contact, h_held,
+                    table, P, MU, M, C, F, A, PK, S, T_out, PH_out, Y_out, F_out):
     """
     Step samples ``k`` .. ``n - 1``: each ``dt`` long under ``knob[k]``/``velocity[k]``.
 
@@ -350,8 +367,8 @@ def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_cont
         else:
             C[Cmd.KNOB_N], C[Cmd.VELOCITY_M_S] = knob[k], velocity[k]
             t_end = t + dt
-        code, index, t, taken = advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C,
-                                        F, A, PK, S)
+        code, index, t, taken = advance(y, t, t_end, h_smooth, h_contact, h_held, table, P, MU,
+                                        M, C, F, A, PK, S)
         substeps += taken
         if code != REACHED:
             return code, index, t, k, t_end, substeps

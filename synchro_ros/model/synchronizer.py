@@ -78,7 +78,7 @@ class Synchronizer:
             raise ConfigError(f'actuation.mode = {actuation_mode!r} is not one of '
                               "['force', 'velocity']")
         self.velocity_mode = actuation_mode == 'velocity'
-        self.d, self.h_smooth, self.h_contact, self.P, self.MU = model_constants(
+        self.d, self.h_smooth, self.h_contact, self.h_held, self.P, self.MU = model_constants(
             self.p, self.velocity_mode)
         self.S = np.empty((stepper.N_SCRATCH, N_STATE))
         jit.compile_once_noting((stepper.advance, stepper.advance_samples, rhs), _warm_up)
@@ -256,8 +256,8 @@ class Synchronizer:
             # At most budget.SAMPLE_CHUNK samples per kernel call, so the budget is checked.
             code, index, t, k, t_end, taken = stepper.advance_samples(
                 self.y, self.t, resume, dt_s, k, min(n, k + budget.SAMPLE_CHUNK), knob_force_n,
-                sleeve_velocity_m_s, self.h_smooth, self.h_contact, GUARD_TABLE, self.P,
-                self.MU, self.M, self.C, self.F, self.A, self.PK, self.S, *out)
+                sleeve_velocity_m_s, self.h_smooth, self.h_contact, self.h_held, GUARD_TABLE,
+                self.P, self.MU, self.M, self.C, self.F, self.A, self.PK, self.S, *out)
             self.t = t
             self.substeps += taken
             if code == stepper.REACHED:
@@ -316,8 +316,8 @@ class Synchronizer:
         while t_end - self.t > 1e-12 and self.status == 'running':
             stop = budget.substep_end(self, t_end)   # t_end but in debug mode
             code, index, t, substeps = stepper.advance(
-                self.y, self.t, stop, self.h_smooth, self.h_contact, GUARD_TABLE, self.P,
-                self.MU, self.M, self.C, self.F, self.A, self.PK, self.S)
+                self.y, self.t, stop, self.h_smooth, self.h_contact, self.h_held, GUARD_TABLE,
+                self.P, self.MU, self.M, self.C, self.F, self.A, self.PK, self.S)
             self.t = t
             self.substeps += substeps
             budget.observe(self)
