@@ -287,17 +287,19 @@ def phase_step(phase, h_smooth, h_contact, h_held):
 
 
 @kernel
-def advance(y, t, t_end, h_smooth, h_contact, h_held, table, P, MU, M, C, F, A, PK, S):
+def advance(y, t, t_end, h_smooth, h_contact, h_held, table, P, MU, M, C, F, A, PK, S,
+            settled):
     """
     Step ``y`` (in place) from ``t`` towards ``t_end``; stop at the first event.
 
     :param table: guard numbers per phase, rows padded with -1 (``transitions``)
     :param S: scratch, ``N_SCRATCH`` rows of ``N_STATE``
+    :param settled: True if ``y`` is where the last call left it settled, under the
+        same modes and command (its derivative is in ``S``, its guards are <= 0)
     :return: (``REACHED``/``INSTANT``/``CROSSED``/``NONFINITE``, index of the event in
-        its phase's row or -1, time reached, substeps taken)
+        its phase's row or -1, time reached, substeps taken, settled at the end)
     """
     k1 = S[_K1]
-    settled = False
     substeps = 0
     for i in range(N_STATE):
         if y[i] != S[_Y1, i]:
@@ -314,7 +316,7 @@ def advance(y, t, t_end, h_smooth, h_contact, h_held, table, P, MU, M, C, F, A, 
             rhs(y, k1, P, MU, M, C, F, A)
             for i in range(len(guards)):
                 if guard(guards[i], y, P, M, F, A) > 0.0:
-                    return INSTANT, i, t, substeps
+                    return INSTANT, i, t, substeps, False
         else:
             _copy(k1, S[_DY])
         contact = in_dog_contact(phase)
@@ -331,14 +333,14 @@ def advance(y, t, t_end, h_smooth, h_contact, h_held, table, P, MU, M, C, F, A, 
         substeps += 1
         moved = _after_substep(y, h, P, MU, M, C, F, A, PK, S)
         if hit >= 0:
-            return CROSSED, hit, t, substeps
+            return CROSSED, hit, t, substeps, False
         for i in range(N_STATE):
             if not math.isfinite(y[i]):
-                return NONFINITE, -1, t, substeps
+                return NONFINITE, -1, t, substeps, False
         settled = not moved
     if not settled:
         rhs(y, S[_DY], P, MU, M, C, F, A)   # leave F and A evaluated at the end state
-    return REACHED, -1, t, substeps
+    return REACHED, -1, t, substeps, settled
 
 
 @kernel
@@ -350,8 +352,9 @@ def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_cont
     After sample ``k`` its end time, phase, state and forces go to row ``k + 1`` of
     ``T_out``, ``PH_out``, ``Y_out``, ``F_out``.  Each sample is exactly one
     ``advance`` to ``t + dt`` (what ``Synchronizer.advance`` does), so the results are
-    those of stepping sample by sample.  ``resume_end`` >= 0 first finishes sample
-    ``k``, interrupted by an event, up to that end time.
+    those of stepping sample by sample (a sample under the command of the one before
+    it starts from that one's settled end, as a substep does).  ``resume_end`` >= 0
+    first finishes sample ``k``, interrupted by an event, up to that end time.
 
     :return: (code, event index, time reached, sample reached, end of that sample,
         substeps) where the code is ``REACHED`` when all samples are done,
@@ -359,16 +362,19 @@ def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_cont
         the event that stopped sample ``k`` (the caller handles it and resumes)
     """
     substeps = 0
+    settled = False
     while k < n:
         if resume_end >= 0.0:
             t_end, resume_end = resume_end, -1.0
         elif not (math.isfinite(knob[k]) and math.isfinite(velocity[k])):
             return BAD_COMMAND, -1, t, k, t, substeps
         else:
+            same = knob[k] == C[Cmd.KNOB_N] and velocity[k] == C[Cmd.VELOCITY_M_S]
+            settled = settled and same
             C[Cmd.KNOB_N], C[Cmd.VELOCITY_M_S] = knob[k], velocity[k]
             t_end = t + dt
-        code, index, t, taken = advance(y, t, t_end, h_smooth, h_contact, h_held, table, P, MU,
-                                        M, C, F, A, PK, S)
+        code, index, t, taken, settled = advance(y, t, t_end, h_smooth, h_contact, h_held,
+                                                 table, P, MU, M, C, F, A, PK, S, settled)
         substeps += taken
         if code != REACHED:
             return code, index, t, k, t_end, substeps

@@ -315,9 +315,9 @@ class Synchronizer:
         cascade = 0
         while t_end - self.t > 1e-12 and self.status == 'running':
             stop = budget.substep_end(self, t_end)   # t_end but in debug mode
-            code, index, t, substeps = stepper.advance(
+            code, index, t, substeps, _ = stepper.advance(
                 self.y, self.t, stop, self.h_smooth, self.h_contact, self.h_held, GUARD_TABLE,
-                self.P, self.MU, self.M, self.C, self.F, self.A, self.PK, self.S)
+                self.P, self.MU, self.M, self.C, self.F, self.A, self.PK, self.S, False)
             self.t = t
             self.substeps += substeps
             budget.observe(self)
