@@ -162,27 +162,36 @@ def _bump_in(y0, h, P, MU, M, C, F, A, S):
 
 
 @kernel
+def _bump_search(y, h, h0, y_s0, y_s1, P, MU, M, C, F, A, S):
+    """Return the largest tooth force in the substeps from ``y_s0`` and ``y_s1``; F, A at y."""
+    peak = max(_bump_in(y_s0, h0, P, MU, M, C, F, A, S), _bump_in(y_s1, h, P, MU, M, C, F, A, S))
+    rhs(y, S[_DY], P, MU, M, C, F, A)   # F, A and the next first stage at y again
+    return peak
+
+
+@kernel(inline=True)
 def _bump_peak(y, h, P, MU, M, C, F, A, PK, S):
     """
     Update the second-bump peak with the force at the substep end ``y``.
 
     The force at the substep ends misses the peak between them: where the end before
     this one is a local maximum and the highest yet, the peak is searched inside the
-    two substeps around it (from their start states, kept in ``S``).
+    two substeps around it (from their start states, kept in ``S``: this substep's in
+    row ``_YS0 + PK[BUMP_ROW]``, the last one's in the other).
     """
     f0, f1, f2 = PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], F[Force.GEAR_TOOTH_AXIAL_N]
     h0 = PK[Peak.BUMP_LAST_H]
+    row = int(PK[Peak.BUMP_ROW])
     peak = max(PK[Peak.BUMP_N], f2)
     if h0 > 0.0 and f1 > 0.0 and f1 >= f0 and f1 > f2 and f1 >= PK[Peak.BUMP_N]:
-        peak = max(peak, _bump_in(S[_YS0], h0, P, MU, M, C, F, A, S),
-                   _bump_in(S[_YS1], h, P, MU, M, C, F, A, S))
-        rhs(y, S[_DY], P, MU, M, C, F, A)   # F, A and the next first stage at y again
+        peak = max(peak, _bump_search(y, h, h0, S[_YS1 - row], S[_YS0 + row], P, MU, M, C,
+                                      F, A, S))
     PK[Peak.BUMP_N] = peak
     PK[Peak.BUMP_PREV_N], PK[Peak.BUMP_LAST_N], PK[Peak.BUMP_LAST_H] = f1, f2, h
-    _copy(S[_YS0], S[_YS1])
+    PK[Peak.BUMP_ROW] = 1 - row   # the next substep's start goes to the other row
 
 
-@kernel
+@kernel(inline=True)
 def _after_substep(y, h, P, MU, M, C, F, A, PK, S):
     """Update the shift's peaks, apply the quasi-static ring deflection; True if y moved."""
     phase = int(M[Mode.PHASE])
@@ -261,18 +270,36 @@ def dynamic_step(y, P, M, F):
     return max(cap, MIN_STEP_S)
 
 
+@kernel(inline=True)
+def phase_step(phase, h_smooth, h_contact, h_held):
+    """
+    Return the largest substep of ``phase`` (``Derived.steps_s``) [s].
+
+    The dog contact phases take the contact step; the phases that hold the sleeve
+    (neutral, synchronization, engaged, clash: it has no equation of motion there)
+    the held step, whose elastic linkage moves the fork alone.
+    """
+    if in_dog_contact(phase):
+        return h_contact
+    if phase == Phase.NEUTRAL or phase == Phase.SYNCHRONIZATION or phase >= Phase.ENGAGED:
+        return h_held
+    return h_smooth
+
+
 @kernel
-def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
+def advance(y, t, t_end, h_smooth, h_contact, h_held, table, P, MU, M, C, F, A, PK, S,
+            settled):
     """
     Step ``y`` (in place) from ``t`` towards ``t_end``; stop at the first event.
 
     :param table: guard numbers per phase, rows padded with -1 (``transitions``)
     :param S: scratch, ``N_SCRATCH`` rows of ``N_STATE``
+    :param settled: True if ``y`` is where the last call left it settled, under the
+        same modes and command (its derivative is in ``S``, its guards are <= 0)
     :return: (``REACHED``/``INSTANT``/``CROSSED``/``NONFINITE``, index of the event in
-        its phase's row or -1, time reached, substeps taken)
+        its phase's row or -1, time reached, substeps taken, settled at the end)
     """
     k1 = S[_K1]
-    settled = False
     substeps = 0
     for i in range(N_STATE):
         if y[i] != S[_Y1, i]:
@@ -289,13 +316,14 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
             rhs(y, k1, P, MU, M, C, F, A)
             for i in range(len(guards)):
                 if guard(guards[i], y, P, M, F, A) > 0.0:
-                    return INSTANT, i, t, substeps
+                    return INSTANT, i, t, substeps, False
         else:
             _copy(k1, S[_DY])
         contact = in_dog_contact(phase)
         if contact:
-            _copy(S[_YS1], y)   # the substep's start, for the second-bump peak
-        h = min(t_end - t, h_contact if contact else h_smooth, dynamic_step(y, P, M, F))
+            _copy(S[_YS0 + int(PK[Peak.BUMP_ROW])], y)   # its start, for the second-bump peak
+        h = min(t_end - t, phase_step(phase, h_smooth, h_contact, h_held),
+                dynamic_step(y, P, M, F))
         rk4(y, h, k1, P, MU, M, C, F, A, S, S[_Y1])
         hit, h = _first_crossing(y, h, guards, P, MU, M, C, F, A, S)
         if hit >= 0:
@@ -305,27 +333,28 @@ def advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C, F, A, PK, S):
         substeps += 1
         moved = _after_substep(y, h, P, MU, M, C, F, A, PK, S)
         if hit >= 0:
-            return CROSSED, hit, t, substeps
+            return CROSSED, hit, t, substeps, False
         for i in range(N_STATE):
             if not math.isfinite(y[i]):
-                return NONFINITE, -1, t, substeps
+                return NONFINITE, -1, t, substeps, False
         settled = not moved
     if not settled:
         rhs(y, S[_DY], P, MU, M, C, F, A)   # leave F and A evaluated at the end state
-    return REACHED, -1, t, substeps
+    return REACHED, -1, t, substeps, settled
 
 
 @kernel
-def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_contact, table, P,
-                    MU, M, C, F, A, PK, S, T_out, PH_out, Y_out, F_out):
+def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_contact, h_held,
+                    table, P, MU, M, C, F, A, PK, S, T_out, PH_out, Y_out, F_out):
     """
     Step samples ``k`` .. ``n - 1``: each ``dt`` long under ``knob[k]``/``velocity[k]``.
 
     After sample ``k`` its end time, phase, state and forces go to row ``k + 1`` of
     ``T_out``, ``PH_out``, ``Y_out``, ``F_out``.  Each sample is exactly one
     ``advance`` to ``t + dt`` (what ``Synchronizer.advance`` does), so the results are
-    those of stepping sample by sample.  ``resume_end`` >= 0 first finishes sample
-    ``k``, interrupted by an event, up to that end time.
+    those of stepping sample by sample (a sample under the command of the one before
+    it starts from that one's settled end, as a substep does).  ``resume_end`` >= 0
+    first finishes sample ``k``, interrupted by an event, up to that end time.
 
     :return: (code, event index, time reached, sample reached, end of that sample,
         substeps) where the code is ``REACHED`` when all samples are done,
@@ -333,16 +362,19 @@ def advance_samples(y, t, resume_end, dt, k, n, knob, velocity, h_smooth, h_cont
         the event that stopped sample ``k`` (the caller handles it and resumes)
     """
     substeps = 0
+    settled = False
     while k < n:
         if resume_end >= 0.0:
             t_end, resume_end = resume_end, -1.0
         elif not (math.isfinite(knob[k]) and math.isfinite(velocity[k])):
             return BAD_COMMAND, -1, t, k, t, substeps
         else:
+            same = knob[k] == C[Cmd.KNOB_N] and velocity[k] == C[Cmd.VELOCITY_M_S]
+            settled = settled and same
             C[Cmd.KNOB_N], C[Cmd.VELOCITY_M_S] = knob[k], velocity[k]
             t_end = t + dt
-        code, index, t, taken = advance(y, t, t_end, h_smooth, h_contact, table, P, MU, M, C,
-                                        F, A, PK, S)
+        code, index, t, taken, settled = advance(y, t, t_end, h_smooth, h_contact, h_held,
+                                                 table, P, MU, M, C, F, A, PK, S, settled)
         substeps += taken
         if code != REACHED:
             return code, index, t, k, t_end, substeps
