@@ -3,7 +3,7 @@ Batches on several processes: shifts per second, start-up, overhead per chunk, R
 
 On this process, on 2 local workers and on a Dask LocalCluster of 2 workers.
 
-    python benchmarks/bench_parallel.py [--runs 3000] [--repeats 3] [--vary KEY=REL ...]
+    python benchmarks/bench_parallel.py [--runs 20000] [--repeats 3] [--vary KEY=REL ...]
                                         [--rss-runs 100000] [--no-dask]
 
 Each engine is started (and its workers warmed) before any batch is timed; the start-up
@@ -173,7 +173,7 @@ def _long_batch(pool, runs, vary):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
-    ap.add_argument('--runs', type=int, default=3000)
+    ap.add_argument('--runs', type=int, default=20000)
     ap.add_argument('--repeats', type=int, default=3)
     ap.add_argument('--vary', action='append', default=[], metavar='KEY=REL')
     ap.add_argument('--rss-runs', type=int, default=100000)
