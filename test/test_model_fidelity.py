@@ -341,3 +341,29 @@ def test_a_detent_too_strong_for_the_force_holds_the_sleeve(force):
                   'model.detent.preload_compression_m=0.0178', force=force, mesh=0.01)
     assert res.report is None and res.phase[-1] == int(Phase.PRESYNC)
     assert at_rest(res) and not judge(res, p.sleeve.travel_m).defects
+
+
+def test_the_cone_does_not_step_over_a_light_hubs_zero_slip_and_back() -> None:
+    # Fuzz (typical ranges, seed 1, run 315): a truck ring blocked again after ring
+    # unblocking left the gear slipping 0.012 rad/s on a light hub; one held-sleeve
+    # substep of 0.66 ms stepped over the zero slip and back (RK4 stages at the wrong
+    # sign), and the cone friction ledger fell by 0.01 J. The step now ends past the
+    # cone's closing time, where the slip-zero guard locates it.
+    from fuzz_cases import Case
+    case = Case('heavy_truck', {
+        'cone.half_angle_deg': 7.1717, 'cone.mean_radius_m': 0.059192,
+        'cone.friction_coefficient': 0.11962, 'cone.oil_film_drag_nms': 0.0012444,
+        'chamfer.ring_pointing_angle_deg': 118.6394, 'chamfer.ring_friction_coefficient': 0.07196,
+        'chamfer.gear_pointing_angle_deg': 117.3886, 'chamfer.gear_friction_coefficient': 0.07456,
+        'input.inertia_kgm2': 0.43774, 'input.drag_coulomb_nm': 9.7661,
+        'input.drag_viscous_nms': 0.0015152, 'ring.mass_kg': 0.35754, 'sleeve.mass_kg': 2.1369,
+        'sleeve.travel_m': 0.013574, 'sleeve.ring_chamfer_position_m': 0.0031324,
+        'sleeve.gear_chamfer_position_m': 0.0073090, 'gear.dog_teeth': 51,
+        'detent.ramp_angle_deg': 49.056, 'detent.friction_coefficient': 0.088048,
+        'detent.spring_stiffness_n_per_m': 14345.6, 'linkage.ratio': 18.0,
+        'linkage.efficiency': 0.92, 'linkage.stiffness_n_per_m': 11316226.9,
+        'ring.axial_stiffness_n_per_m': 0.0, 'cone.static_friction_coefficient': 0.15540},
+        165.17270580018965, 149.24818962545842, 239.30844557383386, 0.5669543298426768,
+        'step', 0.08, 2.0, [])
+    out = run_case(case)
+    assert not out.defects, out.detail

@@ -8,8 +8,8 @@ substep (``CROSSED``, located by Illinois regula falsi to the event tolerance). 
 ``Synchronizer`` then runs the event's handler (Python) and calls ``advance`` again.
 
 After a substep that crossed no guard and left the state alone ("settled"), the end
-derivative is reused as the next first RK4 stage and the guards are not re-checked
-at the start, since they are known to be <= 0 there under the same command.
+derivative is the next first RK4 stage, and under the same command the guards (<= 0
+there) are not checked again.
 """
 
 import math
@@ -21,8 +21,8 @@ from synchro_ros.model.guards import guard
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Cmd, Mode, Par, Peak, RingMode
 from synchro_ros.model.phases import Phase
-from synchro_ros.model.state import (E_IN, Force, N_STATE, T_RING, V_SL, W_G, W_SR, X_FK, X_SD,
-                                     X_SL)
+from synchro_ros.model.state import (E_IN, Force, N_STATE, T_RING, V_SL, W_G, W_O, W_SR, X_FK,
+                                     X_SD, X_SL)
 
 REACHED, INSTANT, CROSSED, NONFINITE, BAD_COMMAND = 0, 1, 2, 3, 4   # why a kernel stopped
 # Rows of the scratch array ``S`` (N_SCRATCH x N_STATE): stages, trial states, guards.
@@ -205,9 +205,8 @@ def _after_substep(y, h, P, MU, M, C, F, A, PK, S):
         PK[Peak.TEMP_MAX_K] = max(PK[Peak.TEMP_MAX_K], y[T_RING])
     k = P[Par.K_RING]
     if phase == Phase.SYNCHRONIZATION and k > 0.0:
-        # Quasi-static ring deflection moves the blocked sleeve.  The spring that drives
-        # it (elastic linkage or servo) is in series with the ring: solve the pair (the
-        # update F/k_ring was a fixed-point iteration that diverged for k_ring < k_drive).
+        # Quasi-static ring deflection moves the blocked sleeve. The spring driving it
+        # (elastic linkage or servo) is in series with the ring: the pair is solved.
         old = M[Mode.RING_DEFL]
         if elastic_linkage(P):
             # Its damper force meets the blocked sleeve (``dynamics``); the linkage
@@ -229,9 +228,9 @@ def dynamic_step(y, P, M, F):
     """
     Return the step cap of the state-dependent stiff terms [s] (never below MIN_STEP_S).
 
-    The slip slope of mu at the current cone force, and a free ring (far lighter than
-    the gear) closing its slip on the cone: the step resolves that closing time, so
-    its grip is located instead of chattering across zero slip.
+    The slip slope of mu at the cone force; a free ring (far lighter than the gear) or
+    the gear on the hub closing its slip on the cone: the step resolves that closing
+    time, so the zero slip is located, not chattered across or stepped over and back.
     """
     cap = math.inf
     ring_free = int(M[Mode.RING_MODE]) == RingMode.FREE
@@ -240,6 +239,12 @@ def dynamic_step(y, P, M, F):
         rate = P[Par.MU_SLOPE_MAX] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP] * j_inv
         if rate > 0.0:
             cap = 2.0 / rate
+    if int(M[Mode.RING_MODE]) == RingMode.HUB and M[Mode.STUCK] == 0.0:
+        # Twice the cone's time to close the slip on a (light) hub: ends past the zero.
+        torque = abs(F[Force.CONE_TORQUE_NM])
+        if torque > 0.0:
+            j_red = 1.0 / (1.0 / P[Par.J1] + 1.0 / P[Par.JHUB])
+            cap = min(cap, 2.0 * j_red * abs(y[W_G] - y[W_O]) / torque)
     if int(M[Mode.PHASE]) == Phase.PRESYNC:
         if ring_free:
             torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
