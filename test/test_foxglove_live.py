@@ -199,3 +199,55 @@ def test_max_rate_thins_the_stream_and_keeps_latched_topics(ctx) -> None:
     rate_hz = (len(log_times) - 1) / ((log_times[-1] - log_times[0]) * 1e-9)
     assert 15.0 <= rate_hz <= 50.0 * 11 / 10 + 0.5, rate_hz
     assert cdr.decode_string(got['/fxrate/phase'][0][1]) == 'neutral'
+
+
+def test_messages_go_out_in_bursts_in_order_and_none_is_held_back(monkeypatch) -> None:
+    """Bursts of at most BURST_S or BURST_MESSAGES; a latched message, the tick and stop flush."""
+    from synchro_ros.ros import live_view as lv
+
+    class Channel:
+        def __init__(self, topic: str, out: list) -> None:
+            self.base, self._topic, self._out = self, topic, out
+
+        def has_sinks(self) -> bool:
+            return True
+
+        def log(self, data: bytes, log_time_ns: int, sink: object) -> None:
+            self._out.append((self._topic, data, log_time_ns))
+
+    class Server:
+        def stop(self) -> None:
+            pass
+
+    class State:
+        values = {'foxglove.enabled': False, 'foxglove.host': '127.0.0.1', 'foxglove.port': 0,
+                  'foxglove.max_rate_hz': 0.0}
+        clock = iter(range(10 ** 6))
+
+        def log_clock(self) -> int:
+            return next(self.clock)
+
+    now = [100.0]
+    monkeypatch.setattr(lv.time, 'monotonic', lambda: now[0])
+    view, out = lv.LiveView(None, State()), []
+    view._channels = {'/j': Channel('/j', out), '/p': Channel('/p', out)}
+    view._latched, view._server = {'/p'}, Server()
+    for i in range(lv.BURST_MESSAGES - 1):
+        view.send('/j', b'j%d' % i)
+    assert out == []                                  # waiting for its burst
+    view.send('/j', b'full')
+    assert [d for _, d, _ in out][-2:] == [b'j14', b'full'] and len(out) == lv.BURST_MESSAGES
+    view.send('/j', b'a')
+    now[0] += lv.BURST_S / 2
+    view.flush_due()
+    assert len(out) == lv.BURST_MESSAGES              # not due yet
+    view.send('/p', b'phase')                         # latched: the burst goes at once
+    assert [d for _, d, _ in out[-2:]] == [b'a', b'phase']
+    view.send('/j', b'b')
+    now[0] += lv.BURST_S
+    view.flush_due()                                  # the tick: the oldest is due
+    assert out[-1][1] == b'b'
+    view.send('/j', b'c')
+    view.stop()                                       # stop sends what waits
+    assert out[-1][1] == b'c' and view.sent == len(out)
+    assert [t for _, _, t in out] == sorted(t for _, _, t in out)   # log times in order

@@ -10,7 +10,10 @@ of the ROS publication. The node wraps its publishers with :meth:`LiveView.tee`;
 serialized for the live view while no client subscribes to the channel, and
 ``foxglove.max_rate_hz`` (0: no limit) thins each channel's stream. A latched topic
 (``phase``, ``shift_report``) behaves as it does on the ROS graph: a client that subscribes
-gets its last message at once.
+gets its last message at once. Messages reach the server in bursts, in order: each waits
+at most ``BURST_S`` (a latched one sends the burst at once). The server wakes once per
+burst instead of once per message, which takes its cost per message at 1 kHz from about
+45 to 15-20 us of CPU (``bench_live_view.py``).
 
 A live-view error (the port taken, a schema not installed, a failed send) never stops the
 twin: it is logged once and shows as ERROR in ``/diagnostics`` (``<node>: live view``);
@@ -19,7 +22,7 @@ the twin goes on publishing on the ROS graph.
 
 import os
 import time
-from typing import Any, Dict, Optional, Set
+from typing import Any, Dict, List, Optional, Set, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -32,6 +35,8 @@ from synchro_ros.ros.twin_state import TwinState
 MISSING_SDK = ('foxglove.enabled is true but the foxglove-sdk package is not installed '
                "(pip install 'synchro_ros[live]', or pip install foxglove-sdk)")
 COMPONENT = 'live view'
+BURST_S = 0.01          # the longest a message waits for its burst (a viewer's frame: 16 ms)
+BURST_MESSAGES = 16     # a burst's most messages
 
 
 def load_sdk() -> Any:
@@ -115,6 +120,8 @@ class LiveView:
         rate = values['foxglove.max_rate_hz']
         self._gap_ns = round(1e9 / rate) if rate > 0 else 0   # foxglove.max_rate_hz
         self._due_ns: Dict[str, int] = {}
+        self._pending: List[Tuple[Any, bytes, int]] = []   # (channel, data, log time)
+        self._pending_since = 0.0
         self._server: Optional[Any] = None
         self.error = ''
         self.sent = 0
@@ -177,10 +184,29 @@ class LiveView:
                     (self._gap_ns and not latched and self._held(topic)):
                 return
             data = msg if isinstance(msg, bytes) else serialize_message(msg)
-            channel.base.log(data, self._state.log_clock(), None)   # bytes: no wrapper checks
-            self.sent += 1
+            if not self._pending:
+                self._pending_since = time.monotonic()
+            self._pending.append((channel, data, self._state.log_clock()))
+            if latched or len(self._pending) >= BURST_MESSAGES or \
+                    time.monotonic() - self._pending_since >= BURST_S:
+                self.flush()
         except Exception as err:  # noqa: B902 - a live-view error never stops the twin
             self._fail(err)
+
+    def flush(self) -> None:
+        """Hand the waiting messages to the server, in order (errors fail the view)."""
+        pending, self._pending = self._pending, []
+        for channel, data, log_time_ns in pending:
+            channel.base.log(data, log_time_ns, None)   # bytes: no wrapper checks
+        self.sent += len(pending)
+
+    def flush_due(self) -> None:
+        """Flush when the oldest waiting message is ``BURST_S`` old (call every tick)."""
+        if self._pending and time.monotonic() - self._pending_since >= BURST_S:
+            try:
+                self.flush()
+            except Exception as err:  # noqa: B902 - a live-view error never stops the twin
+                self._fail(err)
 
     def _held(self, topic: str) -> bool:
         """Return True if ``topic``'s next message is not due yet (``max_rate_hz``)."""
@@ -213,6 +239,8 @@ class LiveView:
         server, self._server = self._server, None
         if server is not None:
             try:
+                if not self.error:
+                    self.flush()
                 server.stop()
             except Exception:  # noqa: B902 - stopping; nothing left to report to
                 pass

@@ -242,6 +242,7 @@ class TwinNode(Node):
     def _on_tick(self) -> None:
         with self.state.lock:
             self._tick()
+            self.live.flush_due()
 
     def _on_loop_error(self, exc: BaseException) -> None:
         self.state.failure = exc
