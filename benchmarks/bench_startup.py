@@ -27,8 +27,11 @@ venv from requirements.txt is: scipy is only for the benchmarks, coverage comes 
 the dev tools; numba imports both at its own import when they are there).
 
 ``--python`` measures another venv's installed copy (before/after comparisons).
+``--cold`` measures instead one first ``synchro_sim`` shift and one first twin start,
+each on an empty kernel cache (a fresh ``NUMBA_CACHE_DIR``): what a first run after an
+install costs, and what it says on stderr.
 
-    python benchmarks/bench_startup.py [--runs 5] [--no-twin] [--python PYTHON]
+    python benchmarks/bench_startup.py [--runs 5] [--no-twin] [--python PYTHON] [--cold]
 """
 
 import argparse
@@ -37,6 +40,7 @@ import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 GOALS_S = {'synchro_sim': 0.8, 'synchro_sim CPU': 0.8, 'twin publishing': 2.0,
@@ -148,6 +152,38 @@ def measure(prefix: str, runs: int, twin: bool) -> tuple:
     return rows, pulled
 
 
+def cold(prefix: str) -> None:
+    """
+    Print the first ``synchro_sim`` shift and the first twin start on an empty kernel cache.
+
+    Each in a fresh ``NUMBA_CACHE_DIR`` (what a first run after an install meets): wall
+    and CPU time, and what the executable said on stderr about the compile.
+    """
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ['NUMBA_CACHE_DIR'] = cache
+        try:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            start = time.perf_counter()
+            done = subprocess.run(_main_of('synchro_ros.cli.sim', prefix), cwd='/',
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                  text=True, check=True)
+            wall = time.perf_counter() - start
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        finally:
+            del os.environ['NUMBA_CACHE_DIR']
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    said = ' / '.join(line.strip() for line in done.stderr.splitlines())
+    print(f'synchro_sim, cold   {wall:7.3f} s wall, {cpu:.3f} s CPU; stderr: {said}')
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ['NUMBA_CACHE_DIR'] = cache
+        try:
+            published, cpu, ready = twin_ready_s(prefix)
+        finally:
+            del os.environ['NUMBA_CACHE_DIR']
+    print(f'twin publishing, cold {published:7.3f} s wall, {cpu:.3f} s CPU (ready at the '
+          f'probe {ready:.3f} s)')
+
+
 def main() -> None:
     """Measure and print the medians."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
@@ -155,8 +191,14 @@ def main() -> None:
     parser.add_argument('--no-twin', action='store_true')
     parser.add_argument('--python', metavar='PYTHON', default=sys.executable,
                         help='the interpreter of the venv to measure (default this one)')
+    parser.add_argument('--cold', action='store_true',
+                        help='instead: one first run on an empty kernel cache (CLI, twin)')
     args = parser.parse_args()
     PY[0] = args.python
+    if args.cold:
+        print(f'{args.python}: load average {os.getloadavg()[0]:.2f}, cold kernel cache')
+        cold('')
+        return
     print(f'{args.python}: load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores, '
           f'{args.runs} runs, medians')
     for variant, prefix in VARIANTS:

@@ -59,7 +59,7 @@ if COMPILED:
 
 # Measured for the first compile of the whole kernel: 25 s on an idle 2-core machine,
 # nearly 2 min on a loaded one.
-COMPILE_ESTIMATE = 'about 30 s to 2 min'
+COMPILE_ESTIMATE = 'about 20 s to 2 min'
 _first_use_checked = False
 
 
