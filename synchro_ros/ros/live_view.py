@@ -187,8 +187,7 @@ class LiveView:
             if not self._pending:
                 self._pending_since = time.monotonic()
             self._pending.append((channel, data, self._state.log_clock()))
-            if latched or len(self._pending) >= BURST_MESSAGES or \
-                    time.monotonic() - self._pending_since >= BURST_S:
+            if latched or len(self._pending) >= BURST_MESSAGES or self._burst_due():
                 self.flush()
         except Exception as err:  # noqa: B902 - a live-view error never stops the twin
             self._fail(err)
@@ -202,11 +201,14 @@ class LiveView:
 
     def flush_due(self) -> None:
         """Flush when the oldest waiting message is ``BURST_S`` old (call every tick)."""
-        if self._pending and time.monotonic() - self._pending_since >= BURST_S:
+        if self._pending and self._burst_due():
             try:
                 self.flush()
             except Exception as err:  # noqa: B902 - a live-view error never stops the twin
                 self._fail(err)
+
+    def _burst_due(self) -> bool:
+        return time.monotonic() - self._pending_since >= BURST_S
 
     def _held(self, topic: str) -> bool:
         """Return True if ``topic``'s next message is not due yet (``max_rate_hz``)."""
