@@ -1,5 +1,6 @@
 """Offline simulation of one shift: force profiles, time series, events and report."""
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 import math
 from typing import Callable, Dict, List, Optional, Tuple
@@ -123,7 +124,34 @@ class SimulationResult:
     report: Optional[dict]
     status: str
     message: str
-    commands: List[tuple] = field(default_factory=list)   # (t_start_s, dt_s, knob, vel)
+    commands: Sequence = field(default_factory=list)   # (t_start_s, dt_s, knob, vel)
+
+
+class CommandLog(Sequence):
+    """The commands of a run of samples, (t_start_s, dt_s, knob, vel), made when read."""
+
+    def __init__(self, starts_s: np.ndarray, dt_s: float, knob_n: np.ndarray,
+                 velocity_m_s: np.ndarray) -> None:
+        self._arrays, self._rows = (starts_s, dt_s, knob_n, velocity_m_s), None
+
+    def _list(self) -> List[tuple]:
+        if self._rows is None:
+            starts, dt, knob, velocity = self._arrays
+            self._rows = list(zip(starts.tolist(), [dt] * len(starts), knob.tolist(),
+                                  velocity.tolist()))
+        return self._rows
+
+    def __getitem__(self, i):
+        return self._list()[i]
+
+    def __len__(self) -> int:
+        return len(self._arrays[0])
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Sequence) and self._list() == list(other)
+
+    def __repr__(self) -> str:
+        return repr(self._list())
 
 
 def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
@@ -169,8 +197,7 @@ def simulate(params: SynchroParams = None, profile: Profile = StepProfile(70.0),
     data, fdata = data[:n].copy(), fdata[:n].copy()   # not the rows of duration_s
     return SimulationResult(
         times[:n].copy(), phases[:n].copy(),
-        {name: data[:, i] for i, name in enumerate(STATE_NAMES)},
-        {name: fdata[:, i] for i, name in enumerate(FORCE_NAMES)},
+        dict(zip(STATE_NAMES, data.T)), dict(zip(FORCE_NAMES, fdata.T)),
         events, report, sync.status, sync.message, commands)
 
 
@@ -217,9 +244,7 @@ def _run_series(sync: Synchronizer, profile: Profile, sample_s: float, n_max: in
             end_at = sync.t + settle_s
             n = k if sync.t >= end_at else min(n, k + 1 + int(np.searchsorted(
                 starts[k:] + sample_s, end_at)))
-    commands = list(zip(starts[:k].tolist(), [sample_s] * k, knob[:k].tolist(),
-                        velocity[:k].tolist()))
-    return k, report, events, commands
+    return k, report, events, CommandLog(starts[:k], sample_s, knob[:k], velocity[:k])
 
 
 def warm_up() -> None:

@@ -101,7 +101,7 @@ class Synchronizer:
             self.mesh_angle_rad = float(mesh_angle_rad)
         elif mesh_angle_rad is not None or not hasattr(self, 'mesh_angle_rad'):
             self.mesh_angle_rad = None
-        self.rng = random.Random(self.seed)
+        self.rng: Optional[random.Random] = None   # made from the seed at the first draw
         ini = self.initial
         self.M, self.C = np.zeros(L.N_MODES), np.zeros(L.N_CMD)
         self.F, self.A, self.PK = np.zeros(L.N_FORCES), np.zeros(L.N_AUX), np.zeros(L.N_PEAKS)
@@ -172,7 +172,7 @@ class Synchronizer:
 
     @phase.setter
     def phase(self, phase: Phase) -> None:
-        self._phase = Phase(phase)
+        self._phase = phase if type(phase) is Phase else Phase(phase)
         self.M[_PHASE] = self._phase
 
     @property
@@ -387,6 +387,8 @@ class Synchronizer:
         pitch = self.d.dog_pitch_rad
         angle = self.mesh_angle_rad
         if angle is None:
+            if self.rng is None:
+                self.rng = random.Random(self.seed)
             angle = mesh_angle.draw(self.rng, pitch)
         self.mesh_angle_used_rad = angle
         self.mesh_offset_rad = angle - (self.y[TH_O] - self.y[TH_G])
