@@ -7,7 +7,7 @@ docs/physics.md section 3 into ``F`` and what the guards read into ``A``; the en
 ledger rows integrate input power and every dissipation.  ``P``: parameters, ``MU``:
 cone friction table, ``M``: modes, ``C``: command (slots: ``layout``).
 ``elastic_linkage``, ``moving_sleeve_mass`` and ``in_dog_contact`` are the rules the
-stored energy (``Synchronizer.energy_j``) shares with the equations of motion.
+stored energy (``energy.stored_j``) shares with the equations of motion.
 """
 
 import math

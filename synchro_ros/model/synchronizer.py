@@ -299,11 +299,12 @@ class Synchronizer:
 
     def energy_j(self, y: Optional[np.ndarray] = None) -> float:
         """Return the kinetic plus potential energy of state ``y`` (default: current) [J]."""
-        return energy.stored_j(self, self.y.tolist() if y is None else y)
+        return energy.stored_j(self.y if y is None else np.asarray(y, dtype=np.float64), self.P,
+                               self.M)
 
     def contact_energy_j(self, y: np.ndarray) -> float:
         """Return the elastic energy stored in the dog tooth contact [J]."""
-        return energy.contact_j(self, y)
+        return energy.contact_j(np.asarray(y, dtype=np.float64), self.P, self.M)
 
     # ---------------------------------------------------------------- stepping
     def _run_to(self, t_end: float) -> bool:
