@@ -20,6 +20,8 @@ REPORT_KEYS = (
     'final_delta_omega_rad_s', 'shift_start_s')
 
 _LOSSES = (E_CONE, E_DRAG, E_FRIC, E_DAMP, E_IMPACT)
+_ENDS = (Phase.ENGAGED, Phase.CLASH)
+_ENDS_OF_SYNC = (Phase.RING_UNBLOCKING, Phase.CLASH)   # synchronization is over
 
 
 class ShiftTracker:
@@ -49,15 +51,12 @@ class ShiftTracker:
         """Record the start of the phase just entered."""
         if not self.active:
             return
-        name = sync.phase.public_name
-        if sync.phase in SHIFTING and not sync.returning:
-            self.phase_start.setdefault(name, sync.t)
-        elif sync.phase in (Phase.ENGAGED, Phase.CLASH):
-            self.phase_start.setdefault(name, sync.t)
-        if sync.phase == Phase.SYNCHRONIZATION and self.sync_marks is None:
+        phase = sync.phase
+        if (phase in SHIFTING and not sync.returning) or phase in _ENDS:
+            self.phase_start.setdefault(phase.public_name, sync.t)
+        if phase == Phase.SYNCHRONIZATION and self.sync_marks is None:
             self.sync_marks = (float(sync.y[E_CONE]), float(sync.y[IMP_SL]))
-        elif sync.phase in (Phase.RING_UNBLOCKING, Phase.CLASH) and self.sync_marks and \
-                self.sync_totals is None:
+        elif phase in _ENDS_OF_SYNC and self.sync_marks and self.sync_totals is None:
             self.sync_totals = (float(sync.y[E_CONE]) - self.sync_marks[0],
                                 float(sync.y[IMP_SL]) - self.sync_marks[1])
 
