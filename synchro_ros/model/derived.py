@@ -20,7 +20,15 @@ class Derived:
     """
 
     def __init__(self, p: Any) -> None:
-        c, ch, g, r, s, d, lk = p.cone, p.chamfer, p.gear, p.ring, p.sleeve, p.detent, p.linkage
+        self._cone_and_ring(p)
+        self._dogs(p)
+        self._detent(p)
+        self._sleeve_and_friction(p)
+        self.ring_heat_capacity_j_per_k = p.ring.mass_kg * p.thermal.specific_heat_j_per_kgk
+        self.p = p
+
+    def _cone_and_ring(self, p: Any) -> None:
+        c, ch, r = p.cone, p.chamfer, p.ring
         self.sin_alpha = math.sin(math.radians(c.half_angle_deg))
         self.cone_radius_sum_m = sum(c.mean_radius_m - k * c.radius_step_m for k in range(c.count))
         self.cone_capacity_m = self.cone_radius_sum_m / self.sin_alpha  # T = mu * F * this
@@ -37,7 +45,9 @@ class Derived:
         self.ring_axial_per_normal = math.sin(delta_r) + ch.ring_friction_coefficient * math.cos(
             delta_r)
         self.boost_tan = math.tan(math.radians(r.boost_angle_deg))
-        # Dog chamfers.
+
+    def _dogs(self, p: Any) -> None:
+        ch, g = p.chamfer, p.gear
         delta_d = math.radians(ch.gear_pointing_angle_deg) / 2.0
         self.sin_dog, self.cos_dog, self.tan_dog = math.sin(delta_d), math.cos(delta_d), \
             math.tan(delta_d)
@@ -47,7 +57,10 @@ class Derived:
         self.tooth_half_width_m = (self.half_pitch_arc_m - self.backlash_arc_m) / 2.0
         self.land_half_width_m = ch.gear_radius_m * math.radians(g.tip_land_deg) / 2.0
         self.dog_pass_m = 2.0 * (self.tooth_half_width_m - self.land_half_width_m) / self.tan_dog
-        # Detent: F_axial = n*k*(y0 + y)*tan(gamma +- phi_d) on the ramp.
+
+    def _detent(self, p: Any) -> None:
+        """Detent: F_axial = n*k*(y0 + y)*tan(gamma +- phi_d) on the ramp."""
+        d = p.detent
         gamma = math.radians(d.ramp_angle_deg)
         phi_d = math.atan(d.friction_coefficient)
         self.tan_gamma = math.tan(gamma)
@@ -61,7 +74,10 @@ class Derived:
             * (d.preload_compression_m + d.max_compression_m)
         breakaway = self.detent_nk * d.preload_compression_m * self.tan_ramp_fwd
         self.neutral_hold_n = d.neutral_hold_force_n if d.kind == 'strut' else breakaway
-        self.carried_mass_kg = r.mass_kg + (d.mass_kg if d.kind == 'strut' else 0.0)
+        self.carried_mass_kg = p.ring.mass_kg + (d.mass_kg if d.kind == 'strut' else 0.0)
+
+    def _sleeve_and_friction(self, p: Any) -> None:
+        c, ch, s, lk = p.cone, p.chamfer, p.sleeve, p.linkage
         # Sleeve (plus the linkage mass when the linkage is rigid).
         # A massless spring in series passes the force unchanged: that is a rigid linkage.
         self.elastic_linkage = lk.stiffness_n_per_m > 0.0 and lk.mass_kg > 0.0
@@ -80,8 +96,6 @@ class Derived:
         # against the index torque of what the strut residual leaves on the chamfers.
         self.blocking_margin = self.mu_design * boost * self.cone_capacity_m / (
             ch.ring_radius_m * self.cot_ring)
-        self.ring_heat_capacity_j_per_k = r.mass_kg * p.thermal.specific_heat_j_per_kgk
-        self.p = p
 
     def blocking_margin_at(self, force_n: float) -> float:
         """Return T_c / T_i at sleeve force ``force_n`` (strut residual and boost in)."""
