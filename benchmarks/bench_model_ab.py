@@ -26,7 +26,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 PRESETS = ('passenger_car', 'heavy_truck')
 ANGLES = ('0.05', 'pitch')
 
-_TIMER = '''
+_TIMER = """
 import math, statistics, sys, time
 sys.path.insert(0, sys.argv[1])
 from synchro_ros.io.config import load_preset
@@ -47,7 +47,7 @@ for name in {presets!r}:
             walls.append((time.perf_counter() - t0) / len(angles))
         out.append(statistics.median(walls))
 print(' '.join(repr(w) for w in out))
-'''.format(presets=PRESETS, angles=ANGLES)
+""".format(presets=PRESETS, angles=ANGLES)
 
 
 def time_tree(root: pathlib.Path, runs: int) -> list:
