@@ -13,7 +13,7 @@ from typing import Any, List, Optional
 
 import numpy as np
 
-from synchro_ros.model import stepper
+from synchro_ros.model import step_caps, stepper
 from synchro_ros.model.invariants import Checker
 
 SUBSTEP_BUDGET_PER_S = 2e6
@@ -67,7 +67,7 @@ def substep_end(sync: Any, t_end: float) -> float:
     """Return where the next kernel call stops: ``t_end``, or one substep in debug mode."""
     if sync.checker is None:
         return t_end
-    h = stepper.phase_step(int(sync.phase), sync.h_smooth, sync.h_contact, sync.h_held)
+    h = step_caps.phase_step(int(sync.phase), sync.h_smooth, sync.h_contact, sync.h_held)
     return min(t_end, sync.t + h)
 
 

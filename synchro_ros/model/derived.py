@@ -98,11 +98,11 @@ class Derived:
         (RK4 is stable below about 2.8): elastic linkage, velocity servo, driveline,
         detent ramp, the viscous and Coulomb drags, the oil film and, in contact, the
         tooth contact stiffness and damping.  While the sleeve is held
-        (``stepper.phase_step``) the elastic linkage's spring and damper move the fork
+        (``step_caps.phase_step``) the elastic linkage's spring and damper move the fork
         alone, so its mode has the fork's mass, not the reduced mass of fork and sleeve
         (``_held_step_s``; never below the smooth step).  The slip
         slope of mu is capped by the kernel from the cone force at each substep
-        (``stepper``).
+        (``step_caps.dynamic_step``).
 
         :raises ConfigError: when a term needs steps below ``MIN_STEP_S``
         """
