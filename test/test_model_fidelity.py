@@ -367,3 +367,37 @@ def test_the_cone_does_not_step_over_a_light_hubs_zero_slip_and_back() -> None:
         'step', 0.08, 2.0, [])
     out = run_case(case)
     assert not out.defects, out.detail
+
+
+def test_the_linkage_swing_after_the_ring_releases_the_sleeve_is_resolved() -> None:
+    # Fuzz (typical ranges, seed 1, run 155): when the ring released the sleeve, the
+    # elastic linkage (charged by the synchronizing force) swung fork against sleeve in
+    # a mode the 1 ms smooth step kept stable but did not resolve (h*|lambda| = 1.8):
+    # one substep of second_free_fly booked 1.26 J of damping, 0.45 J too much, and
+    # the energy balance was off by 2.4 %. The step now resolves the swing until it
+    # has decayed: energy, damping and second-bump peak as at a 10x finer max_step_s.
+    from fuzz_cases import _simulate, Case
+    case = Case('passenger_car', {
+        'cone.half_angle_deg': 6.4467, 'cone.mean_radius_m': 0.031451,
+        'cone.friction_coefficient': 0.10173, 'cone.oil_film_drag_nms': 0.00020863,
+        'chamfer.ring_pointing_angle_deg': 108.141, 'chamfer.ring_friction_coefficient': 0.11348,
+        'chamfer.gear_pointing_angle_deg': 103.531, 'chamfer.gear_friction_coefficient': 0.089209,
+        'input.inertia_kgm2': 0.017990, 'input.drag_coulomb_nm': 0.82509,
+        'input.drag_viscous_nms': 0.00051250, 'ring.mass_kg': 0.060176, 'sleeve.mass_kg': 0.32466,
+        'sleeve.travel_m': 0.010172, 'sleeve.ring_chamfer_position_m': 0.0024865,
+        'sleeve.gear_chamfer_position_m': 0.0056511, 'gear.dog_teeth': 34,
+        'detent.ramp_angle_deg': 46.1748, 'detent.friction_coefficient': 0.11756,
+        'detent.spring_stiffness_n_per_m': 8951.28, 'linkage.ratio': 5.69443,
+        'linkage.efficiency': 0.90425, 'linkage.stiffness_n_per_m': 302165.6,
+        'ring.axial_stiffness_n_per_m': 0.0, 'cone.static_friction_coefficient': 0.12958},
+        266.742, 262.195, 136.809, 0.80232, 'step', 0.1166, 2.0, [])
+    runs = []
+    for max_step_s in (1e-3, 1e-4):
+        p = load_preset(case.preset, dict(case.overrides, **{
+            'numerics.max_step_s': max_step_s})).params
+        runs.append(_simulate(case, p, case.duration_s))
+    (res, fine), damping = runs, 'damping_loss_j'
+    assert res.report['energy_balance_error'] < 1e-3   # 0.048 %; 10x finer 0.026 %
+    assert abs(res.states[damping][-1] - fine.states[damping][-1]) < 0.02   # was 0.455 J
+    assert res.report['second_bump_peak_n'] == pytest.approx(   # was 5.3 % low
+        fine.report['second_bump_peak_n'], rel=0.01)

@@ -9,6 +9,7 @@ from synchro_ros.model import layout
 MIN_RING_STIFFNESS_N_PER_M = 1e6
 MIN_STEP_S = 1e-6            # smallest step cap; stiffer parameters are refused
 RESOLVED_RATE_STEP = 0.25    # h*|lambda| of a fork transient the held step resolves
+SWING_RATE_STEP = 0.5        # h*|lambda| of the linkage swing after the ring releases the sleeve
 SMOOTH_OMEGA_RAD_S = 0.05    # regularisation of rotational Coulomb drag (as ``dynamics``)
 
 
@@ -133,6 +134,18 @@ class Derived:
         fork = rates.pop('model.linkage.stiffness/damping', 0.0)
         return min(self.p.numerics.max_step_s, 2.0 / max(rates.values()),
                    RESOLVED_RATE_STEP / fork if fork > 0.0 else math.inf)
+
+    def swing_step_s(self) -> float:
+        """
+        Return the substep that resolves the elastic linkage's moving-sleeve mode [s].
+
+        ``step_caps.swing_step`` takes it while that mode swings after the ring releases
+        the sleeve: ``SWING_RATE_STEP`` / |lambda| of the mode of fork and sleeve (their
+        reduced mass), where the smooth step keeps it only stable (h*|lambda| <= 2).
+        inf without an elastic linkage.
+        """
+        rate = self._rates(False).get('model.linkage.stiffness/damping', 0.0)
+        return SWING_RATE_STEP / rate if rate > 0.0 else math.inf
 
     def _rates(self, velocity_mode: bool, sleeve_held: bool = False) -> Dict[str, float]:
         """Return the eigenvalue magnitude of each stiff linear term [1/s], by its keys."""

@@ -109,6 +109,7 @@ class Par(Slots):
     COS_DOG = auto()
     TAN_DOG = auto()
     TOL = auto()
+    SWING_STEP = auto()        # substep resolving the linkage swing (``Derived.swing_step_s``)
     # The actuation (set by ``pack_params``, not by ``_PACK``):
     VELOCITY_MODE = auto()     # 1.0: the sleeve is velocity-driven (servo), else force
     ELASTIC_LINKAGE = auto()   # 1.0: the knob force reaches it through an elastic linkage
@@ -251,6 +252,7 @@ _PACK: Dict[Par, Callable[[Any, Any], float]] = {
     Par.COS_DOG: lambda p, d: d.cos_dog,
     Par.TAN_DOG: lambda p, d: d.tan_dog,
     Par.TOL: lambda p, d: p.numerics.event_tolerance_s,
+    Par.SWING_STEP: lambda p, d: d.swing_step_s(),
 }
 
 

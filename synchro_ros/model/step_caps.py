@@ -3,36 +3,77 @@ The substep caps of the compiled stepper: per phase, and from the state.
 
 ``phase_step`` is the largest substep of a phase (smooth, dog contact, or sleeve held:
 ``Derived.steps_s``); ``dynamic_step`` caps it further where a stiff term depends on
-the state (the slip slope of mu, a ring or gear closing its slip on the cone, the
-detent in ``presync``).  ``stepper.advance`` takes the smaller of the two.
+the state (the elastic linkage swinging after the ring releases the sleeve, the slip
+slope of mu, a ring or gear closing its slip on the cone, the detent in ``presync``).
+``stepper.advance`` takes the smaller of the two.
 """
 
 import math
 
 from synchro_ros.model.derived import MIN_STEP_S
-from synchro_ros.model.dynamics import in_dog_contact, NOTCH_ROUND_M, notch_side, SMOOTH_SPEED_M_S
+from synchro_ros.model.dynamics import (elastic_linkage, in_dog_contact, NOTCH_ROUND_M,
+                                        notch_side, SMOOTH_SPEED_M_S)
 from synchro_ros.model.jit import kernel
-from synchro_ros.model.layout import Mode, Par, RingMode
+from synchro_ros.model.layout import Aux, Mode, Par, RingMode
 from synchro_ros.model.phases import Phase
-from synchro_ros.model.state import Force, V_SL, W_G, W_O, W_SR, X_SD, X_SL
+from synchro_ros.model.state import Force, V_FK, V_SL, W_G, W_O, W_SR, X_SD, X_SL
+
+# The linkage swing is resolved while its energy exceeds this share of the energy the
+# linkage stores at the force it carries (docs/model.md "Numerics and the energy ledger").
+SWING_ENERGY_SHARE = 1e-2
 
 
 @kernel(inline=True)
-def dynamic_step(y, P, M, F):
+def released(phase):
+    """Return True from the ring's release of the sleeve to the engagement (phases 4 to 8)."""
+    return Phase.RING_UNBLOCKING <= phase <= Phase.LAST_FREE_FLY
+
+
+@kernel(inline=True)
+def swing_step(y, dy, P, F, A):
+    """
+    Return the substep cap of the elastic linkage while it swings [s] (inf while it does not).
+
+    The swing is the fork's motion against the sleeve about their quasi-static motion
+    (both accelerating alike), a mode of the reduced mass m_r of fork and sleeve; its
+    energy is m_r*dv^2/2 + (f - f_qs)^2/(2k), where the spring's deviation from its
+    quasi-static force, f - f_qs, is m_r*(a_sleeve - a_fork) less the damper's c*dv
+    (``dy`` holds the accelerations at ``y``).  While that energy exceeds
+    ``SWING_ENERGY_SHARE`` of F^2/(2k), the energy the linkage stores at the force it
+    carries (F: the drive's push or the linkage force, the larger), the substep
+    resolves the mode (``Par.SWING_STEP``: ``Derived.swing_step_s``).  With the
+    sleeve's own mass: in ``ring_unblocking`` the chamfers add the gear's inertia, so
+    there the mode is slower than that step assumes and its energy is underestimated.
+    """
+    m_f, m_s = P[Par.LK_M], P[Par.M_SLEEVE]
+    m_r = m_f * m_s / (m_f + m_s)
+    dv = y[V_FK] - y[V_SL]
+    spring = m_r * (dy[V_SL] - dy[V_FK]) - P[Par.LK_C] * dv
+    ref = max(abs(A[Aux.DRIVE]), abs(F[Force.SLEEVE_FORCE_N]))
+    if spring * spring + P[Par.LK_K] * m_r * dv * dv > SWING_ENERGY_SHARE * ref * ref:
+        return P[Par.SWING_STEP]
+    return math.inf
+
+
+@kernel(inline=True)
+def dynamic_step(y, dy, P, M, F, A):
     """
     Return the step cap of the state-dependent stiff terms [s] (never below MIN_STEP_S).
 
-    The slip slope of mu at the cone force; a free ring (far lighter than the gear) or
+    The elastic linkage swinging after the ring releases the sleeve (``swing_step``);
+    the slip slope of mu at the cone force; a free ring (far lighter than the gear) or
     the gear on the hub closing its slip on the cone: the step resolves that closing
     time, so the zero slip is located, not chattered across or stepped over and back.
     """
     cap = math.inf
+    if elastic_linkage(P) and released(int(M[Mode.PHASE])):
+        cap = swing_step(y, dy, P, F, A)
     ring_free = int(M[Mode.RING_MODE]) == RingMode.FREE
     if P[Par.MU_SLOPE_MAX] != 0.0 and M[Mode.STUCK] == 0.0:
         j_inv = 1.0 / P[Par.J1] + 1.0 / (P[Par.JR] if ring_free else P[Par.JHUB])
         rate = P[Par.MU_SLOPE_MAX] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP] * j_inv
         if rate > 0.0:
-            cap = 2.0 / rate
+            cap = min(cap, 2.0 / rate)
     if int(M[Mode.RING_MODE]) == RingMode.HUB and M[Mode.STUCK] == 0.0:
         # Twice the cone's time to close the slip on a (light) hub: ends past the zero.
         torque = abs(F[Force.CONE_TORQUE_NM])

@@ -258,7 +258,7 @@ def advance(y, t, t_end, h_smooth, h_contact, h_held, table, P, MU, M, C, F, A, 
         if contact:
             _copy(S[_YS0 + int(PK[Peak.BUMP_ROW])], y)   # its start, for the second-bump peak
         h = min(t_end - t, phase_step(phase, h_smooth, h_contact, h_held),
-                dynamic_step(y, P, M, F))
+                dynamic_step(y, k1, P, M, F, A))
         rk4(y, h, k1, P, MU, M, C, F, A, S, S[_Y1])
         hit, h = _first_crossing(y, h, guards, P, MU, M, C, F, A, S)
         if hit >= 0:
