@@ -9,6 +9,7 @@ from synchro_ros.model import layout
 MIN_RING_STIFFNESS_N_PER_M = 1e6
 MIN_STEP_S = 1e-6            # smallest step cap; stiffer parameters are refused
 RESOLVED_RATE_STEP = 0.25    # h*|lambda| of a fork transient the held step resolves
+SWING_RATE_STEP = 0.5        # h*|lambda| of the linkage swing after the ring releases the sleeve
 SMOOTH_OMEGA_RAD_S = 0.05    # regularisation of rotational Coulomb drag (as ``dynamics``)
 
 
@@ -112,11 +113,11 @@ class Derived:
         (RK4 is stable below about 2.8): elastic linkage, velocity servo, driveline,
         detent ramp, the viscous and Coulomb drags, the oil film and, in contact, the
         tooth contact stiffness and damping.  While the sleeve is held
-        (``stepper.phase_step``) the elastic linkage's spring and damper move the fork
+        (``step_caps.phase_step``) the elastic linkage's spring and damper move the fork
         alone, so its mode has the fork's mass, not the reduced mass of fork and sleeve
         (``_held_step_s``; never below the smooth step).  The slip
         slope of mu is capped by the kernel from the cone force at each substep
-        (``stepper``).
+        (``step_caps.dynamic_step``).
 
         :raises ConfigError: when a term needs steps below ``MIN_STEP_S``
         """
@@ -147,6 +148,18 @@ class Derived:
         fork = rates.pop('model.linkage.stiffness/damping', 0.0)
         return min(self.p.numerics.max_step_s, 2.0 / max(rates.values()),
                    RESOLVED_RATE_STEP / fork if fork > 0.0 else math.inf)
+
+    def swing_step_s(self) -> float:
+        """
+        Return the substep that resolves the elastic linkage's moving-sleeve mode [s].
+
+        ``step_caps.swing_step`` takes it while that mode swings after the ring releases
+        the sleeve: ``SWING_RATE_STEP`` / |lambda| of the mode of fork and sleeve (their
+        reduced mass), where the smooth step keeps it only stable (h*|lambda| <= 2).
+        inf without an elastic linkage.
+        """
+        rate = self._rates(False).get('model.linkage.stiffness/damping', 0.0)
+        return SWING_RATE_STEP / rate if rate > 0.0 else math.inf
 
     def _rates(self, velocity_mode: bool, sleeve_held: bool = False) -> Dict[str, float]:
         """Return the eigenvalue magnitude of each stiff linear term [1/s], by its keys."""
