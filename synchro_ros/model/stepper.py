@@ -28,7 +28,7 @@ _K1, _K2, _K3, _K4, _TMP, _Y1, _YHI, _YMID, _YBEST, _DY, _G0, _G1, _YS0, _YS1 = 
 N_SCRATCH = 14
 
 
-@kernel
+@kernel(inline=True)
 def rk4(y, h, k1, P, MU, M, C, F, A, S, out):
     """Write one RK4 step of length ``h`` from ``y`` (first stage ``k1``) into ``out``."""
     tmp, k2, k3, k4 = S[_TMP], S[_K2], S[_K3], S[_K4]
@@ -52,7 +52,7 @@ def _copy(dst, src):
         dst[i] = src[i]
 
 
-@kernel
+@kernel(inline=True)
 def _guard_at(gid, y, P, MU, M, C, F, A, S):
     rhs(y, S[_DY], P, MU, M, C, F, A)
     return guard(gid, y, P, M, F, A)
@@ -82,7 +82,7 @@ def _locate(y0, k1, gid, g_lo, hi, y_hi, g_hi, P, MU, M, C, F, A, S):
     return hi
 
 
-@kernel
+@kernel(inline=True)
 def _first_crossing(y0, h, guards, P, MU, M, C, F, A, S):
     """Return (index in ``guards``, time) of the earliest crossing in (0, h]; (-1, h) if none."""
     y1, k1 = S[_Y1], S[_K1]
