@@ -151,3 +151,12 @@ def test_config_file_rejects_paths(name: str) -> None:
     """Check that config_file() refuses anything but a plain file name."""
     with pytest.raises(ValueError, match='plain file name'):
         paths.config_file(name)
+
+
+MAX_MODULE_LINES = 400   # the style's small modules (issue 12)
+
+
+def test_every_module_is_small() -> None:
+    sizes = {str(path.relative_to(REPO_ROOT)): len(path.read_text(encoding='utf-8').splitlines())
+             for path in (REPO_ROOT / 'synchro_ros').rglob('*.py')}
+    assert not {name: n for name, n in sizes.items() if n > MAX_MODULE_LINES}

@@ -299,8 +299,7 @@ class Synchronizer:
 
     def energy_j(self, y: Optional[np.ndarray] = None) -> float:
         """Return the kinetic plus potential energy of state ``y`` (default: current) [J]."""
-        return energy.stored_j(self.y if y is None else np.asarray(y, dtype=np.float64), self.P,
-                               self.M)
+        return energy.stored_j(self.y if y is None else np.asarray(y, np.float64), self.P, self.M)
 
     def contact_energy_j(self, y: np.ndarray) -> float:
         """Return the elastic energy stored in the dog tooth contact [J]."""
@@ -388,8 +387,7 @@ class Synchronizer:
         pitch = self.d.dog_pitch_rad
         angle = self.mesh_angle_rad
         if angle is None:
-            if self.rng is None:
-                self.rng = random.Random(self.seed)
+            self.rng = self.rng or random.Random(self.seed)
             angle = mesh_angle.draw(self.rng, pitch)
         self.mesh_angle_used_rad = angle
         self.mesh_offset_rad = angle - (self.y[TH_O] - self.y[TH_G])
