@@ -10,7 +10,8 @@ slope of mu, a ring or gear closing its slip on the cone, the detent in ``presyn
 
 import math
 
-from synchro_ros.model.derived import MIN_STEP_S
+from synchro_ros.model.contact import FRICTION_SPEED_M_S
+from synchro_ros.model.derived import MIN_STEP_S, RESOLVED_RATE_STEP
 from synchro_ros.model.dynamics import (elastic_linkage, in_dog_contact, NOTCH_ROUND_M,
                                         notch_side, SMOOTH_SPEED_M_S)
 from synchro_ros.model.jit import kernel
@@ -63,7 +64,8 @@ def dynamic_step(y, dy, P, M, F, A):
     The elastic linkage swinging after the ring releases the sleeve (``swing_step``);
     the slip slope of mu at the cone force; a free ring (far lighter than the gear) or
     the gear on the hub closing its slip on the cone: the step resolves that closing
-    time, so the zero slip is located, not chattered across or stepped over and back.
+    time, so the zero slip is located, not chattered across or stepped over and back;
+    the dog tooth friction's regularisation near sticking.
     """
     cap = math.inf
     if elastic_linkage(P) and released(int(M[Mode.PHASE])):
@@ -80,6 +82,15 @@ def dynamic_step(y, dy, P, M, F, A):
         if torque > 0.0:
             j_red = 1.0 / (1.0 / P[Par.J1] + 1.0 / P[Par.JHUB])
             cap = min(cap, 2.0 * j_red * abs(y[W_G] - y[W_O]) / torque)
+    normal = F[Force.GEAR_TOOTH_NORMAL_N]
+    if normal > 0.0 and in_dog_contact(int(M[Mode.PHASE])):
+        # The tooth friction's regularisation (tanh(slide/0.05 m/s)) is a stiff damper
+        # on the sleeve near sticking (mu*N/0.05 m/s): resolve it, as the held step
+        # resolves the fork (a truck's flank friction was 2.7 % off its peak at 1e-4 s).
+        th = F[Force.GEAR_TOOTH_FRICTION_N] / (P[Par.MU_GEAR] * normal)
+        damp = P[Par.MU_GEAR] * normal * (1.0 - th * th) / FRICTION_SPEED_M_S
+        if damp > 0.0:
+            cap = min(cap, RESOLVED_RATE_STEP * P[Par.M_SLEEVE] / damp)
     if int(M[Mode.PHASE]) == Phase.PRESYNC:
         if ring_free:
             torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
