@@ -107,8 +107,8 @@ def test_kernel_is_compiled_and_plain_python_gives_the_same_shift():
 def test_kernel_slots_and_numbers_come_from_the_enums():
     # The kernel compares with Phase and RingMode members and indexes with the slot
     # classes; the tables around them must follow the same enums.
-    assert list(layout._PACK) + [layout.Par.VELOCITY_MODE, layout.Par.ELASTIC_LINKAGE] == list(
-        layout.Par)
+    actuation = [layout.Par.VELOCITY_MODE, layout.Par.ELASTIC_LINKAGE, layout.Par.SWING_STEP]
+    assert list(layout._PACK) + actuation == list(layout.Par)
     for slots in (layout.Par, layout.Mode, layout.Cmd, layout.Aux, layout.Peak, Force):
         assert [int(s) for s in slots] == list(range(len(slots))), slots
     assert FORCE_NAMES == tuple(f.name.lower() for f in Force)

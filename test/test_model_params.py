@@ -111,3 +111,19 @@ def test_model_doc_lists_every_parameter():
     doc = (Path(__file__).resolve().parents[1] / 'docs' / 'model.md').read_text()
     missing = [s.key for s in param_specs() if f'`{s.key}`' not in doc]
     assert not missing
+
+
+def test_the_swing_step_resolves_the_mode_of_the_actuation_that_drives() -> None:
+    # Derived.swing_step_s: h*|lambda| = 0.5 of the elastic linkage's moving-sleeve mode
+    # (force actuation) or of the servo's mode on the sleeve's mass (velocity actuation).
+    from synchro_ros.model.layout import pack_params, Par
+    p = load_preset('passenger_car').params
+    d = Derived(p)
+    m_s, act, lk = d.sleeve_mass_kg, p.actuation, p.linkage
+    servo = max((act.servo_stiffness_n_per_m / m_s) ** 0.5, act.servo_damping_ns_per_m / m_s)
+    m_r = 1.0 / (1.0 / m_s + 1.0 / lk.mass_kg)
+    link = max((lk.stiffness_n_per_m / m_r) ** 0.5, lk.damping_ns_per_m / m_r)
+    assert d.swing_step_s(True) == pytest.approx(0.5 / servo)
+    assert d.swing_step_s(False) == pytest.approx(0.5 / link)
+    for velocity_mode in (False, True):
+        assert pack_params(p, d, velocity_mode)[Par.SWING_STEP] == d.swing_step_s(velocity_mode)

@@ -9,7 +9,8 @@ from synchro_ros.model import layout
 MIN_RING_STIFFNESS_N_PER_M = 1e6
 MIN_STEP_S = 1e-6            # smallest step cap; stiffer parameters are refused
 RESOLVED_RATE_STEP = 0.25    # h*|lambda| of a fork transient the held step resolves
-SWING_RATE_STEP = 0.5        # h*|lambda| of the linkage swing after the ring releases the sleeve
+SWING_RATE_STEP = 0.5        # h*|lambda| of the actuation's swing after the ring's release
+_ACTUATION_MODES = ('model.actuation.servo_*', 'model.linkage.stiffness/damping')
 SMOOTH_OMEGA_RAD_S = 0.05    # regularisation of rotational Coulomb drag (as ``dynamics``)
 
 
@@ -149,16 +150,18 @@ class Derived:
         return min(self.p.numerics.max_step_s, 2.0 / max(rates.values()),
                    RESOLVED_RATE_STEP / fork if fork > 0.0 else math.inf)
 
-    def swing_step_s(self) -> float:
+    def swing_step_s(self, velocity_mode: bool = False) -> float:
         """
-        Return the substep that resolves the elastic linkage's moving-sleeve mode [s].
+        Return the substep that resolves the sleeve's mode against its actuation [s].
 
         ``step_caps.swing_step`` takes it while that mode swings after the ring releases
-        the sleeve: ``SWING_RATE_STEP`` / |lambda| of the mode of fork and sleeve (their
-        reduced mass), where the smooth step keeps it only stable (h*|lambda| <= 2).
-        inf without an elastic linkage.
+        the sleeve: ``SWING_RATE_STEP`` / |lambda| of the elastic linkage's mode of fork
+        and sleeve (their reduced mass) or, velocity-driven, of the servo's mode (the
+        sleeve's mass), where the smooth step keeps it only stable (h*|lambda| <= 2).
+        inf without either.
         """
-        rate = self._rates(False).get('model.linkage.stiffness/damping', 0.0)
+        rates = self._rates(velocity_mode)   # holds at most one of the two modes
+        rate = max(rates.get(key, 0.0) for key in _ACTUATION_MODES)
         return SWING_RATE_STEP / rate if rate > 0.0 else math.inf
 
     def _rates(self, velocity_mode: bool, sleeve_held: bool = False) -> Dict[str, float]:

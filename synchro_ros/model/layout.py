@@ -109,10 +109,10 @@ class Par(Slots):
     COS_DOG = auto()
     TAN_DOG = auto()
     TOL = auto()
-    SWING_STEP = auto()        # substep resolving the linkage swing (``Derived.swing_step_s``)
     # The actuation (set by ``pack_params``, not by ``_PACK``):
     VELOCITY_MODE = auto()     # 1.0: the sleeve is velocity-driven (servo), else force
     ELASTIC_LINKAGE = auto()   # 1.0: the knob force reaches it through an elastic linkage
+    SWING_STEP = auto()        # substep resolving the linkage's or servo's swing [s]
 
 
 class Mode(Slots):
@@ -252,7 +252,6 @@ _PACK: Dict[Par, Callable[[Any, Any], float]] = {
     Par.COS_DOG: lambda p, d: d.cos_dog,
     Par.TAN_DOG: lambda p, d: d.tan_dog,
     Par.TOL: lambda p, d: p.numerics.event_tolerance_s,
-    Par.SWING_STEP: lambda p, d: d.swing_step_s(),
 }
 
 
@@ -260,10 +259,11 @@ def pack_params(p: Any, d: Any, velocity_mode: bool = False) -> np.ndarray:
     """
     Return ``P`` of ``SynchroParams`` ``p``, its ``Derived`` ``d`` and the actuation.
 
-    ``_PACK`` lists the slots of ``Par`` in order, all but the last two (the actuation).
+    ``_PACK`` lists the slots of ``Par`` in order, all but the last three (the
+    actuation: its mode, and the substep resolving its swing, ``Derived.swing_step_s``).
     """
     elastic = d.elastic_linkage and not velocity_mode
-    actuation = [float(velocity_mode), float(elastic)]
+    actuation = [float(velocity_mode), float(elastic), d.swing_step_s(velocity_mode)]
     return np.array([fn(p, d) for fn in _PACK.values()] + actuation, dtype=np.float64)
 
 

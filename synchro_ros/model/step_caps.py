@@ -3,8 +3,9 @@ The substep caps of the compiled stepper: per phase, and from the state.
 
 ``phase_step`` is the largest substep of a phase (smooth, dog contact, or sleeve held:
 ``Derived.steps_s``); ``dynamic_step`` caps it further where a stiff term depends on
-the state (the elastic linkage swinging after the ring releases the sleeve, the slip
-slope of mu, a ring or gear closing its slip on the cone, the detent in ``presync``).
+the state (the elastic linkage or the servo swinging after the ring releases the
+sleeve, the slip slope of mu, a ring or gear closing its slip on the cone, the detent
+in ``presync``).
 ``stepper.advance`` takes the smaller of the two.
 """
 
@@ -16,10 +17,10 @@ from synchro_ros.model.dynamics import (elastic_linkage, in_dog_contact, NOTCH_R
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Mode, Par, RingMode
 from synchro_ros.model.phases import Phase
-from synchro_ros.model.state import Force, V_FK, V_SL, W_G, W_O, W_SR, X_SD, X_SL
+from synchro_ros.model.state import Force, V_FK, V_SL, W_G, W_O, W_SR, X_REF, X_SD, X_SL
 
-# The linkage swing is resolved while its energy exceeds this share of the energy the
-# linkage stores at the force it carries (docs/model.md "Numerics and the energy ledger").
+# The actuation's swing is resolved while its energy exceeds this share of the energy
+# its spring stores at the force it carries (docs/model.md "Numerics and the energy ledger").
 SWING_ENERGY_SHARE = 1e-2
 
 
@@ -32,25 +33,36 @@ def released(phase):
 @kernel(inline=True)
 def swing_step(y, dy, P, F, A):
     """
-    Return the substep cap of the elastic linkage while it swings [s] (inf while it does not).
+    Return the substep cap of the actuation while it swings [s] (inf while it does not).
 
-    The swing is the fork's motion against the sleeve about their quasi-static motion
-    (both accelerating alike), a mode of the reduced mass m_r of fork and sleeve; its
-    energy is m_r*dv^2/2 + (f - f_qs)^2/(2k), where the spring's deviation from its
-    quasi-static force, f - f_qs, is m_r*(a_sleeve - a_fork) less the damper's c*dv
-    (``dy`` holds the accelerations at ``y``).  While that energy exceeds
-    ``SWING_ENERGY_SHARE`` of F^2/(2k), the energy the linkage stores at the force it
-    carries (F: the drive's push or the linkage force, the larger), the substep
-    resolves the mode (``Par.SWING_STEP``: ``Derived.swing_step_s``).  With the
-    sleeve's own mass: in ``ring_unblocking`` the chamfers add the gear's inertia, so
-    there the mode is slower than that step assumes and its energy is underestimated.
+    The swing of the actuation's spring k and damper c against the sleeve, a mode of
+    the mass m_r, about its quasi-static motion (sleeve and driving end accelerating
+    alike): the elastic linkage's fork, m_r the reduced mass of fork and sleeve, or the
+    velocity servo's reference point, which moves at the commanded speed without
+    accelerating, m_r the sleeve's mass (no mode while the servo is at its force limit,
+    a constant force).  Its energy is m_r*dv^2/2 + (f - f_qs)^2/(2k), dv the driving
+    end's speed against the sleeve, where the spring's deviation from its quasi-static
+    force, f - f_qs, is m_r*(a_sleeve - a_end) less the damper's c*dv (``dy`` holds
+    the accelerations at ``y``).  While that energy exceeds ``SWING_ENERGY_SHARE`` of
+    F^2/(2k), the energy the spring stores at the force it carries (F: the drive's push
+    or the sleeve force, the larger), the substep resolves the mode
+    (``Par.SWING_STEP``: ``Derived.swing_step_s``).  With the sleeve's own mass: in
+    ``ring_unblocking`` the chamfers add the gear's inertia, so there the mode is
+    slower than that step assumes and its energy is underestimated.
     """
-    m_f, m_s = P[Par.LK_M], P[Par.M_SLEEVE]
-    m_r = m_f * m_s / (m_f + m_s)
-    dv = y[V_FK] - y[V_SL]
-    spring = m_r * (dy[V_SL] - dy[V_FK]) - P[Par.LK_C] * dv
+    m_s = P[Par.M_SLEEVE]
+    if P[Par.VELOCITY_MODE] != 0.0:
+        if abs(F[Force.SLEEVE_FORCE_N]) >= P[Par.SERVO_MAX]:
+            return math.inf
+        m_r, k, c = m_s, P[Par.SERVO_K], P[Par.SERVO_C]
+        dv, a_rel = dy[X_REF] - y[V_SL], dy[V_SL]
+    else:
+        m_f = P[Par.LK_M]
+        m_r, k, c = m_f * m_s / (m_f + m_s), P[Par.LK_K], P[Par.LK_C]
+        dv, a_rel = y[V_FK] - y[V_SL], dy[V_SL] - dy[V_FK]
+    spring = m_r * a_rel - c * dv
     ref = max(abs(A[Aux.DRIVE]), abs(F[Force.SLEEVE_FORCE_N]))
-    if spring * spring + P[Par.LK_K] * m_r * dv * dv > SWING_ENERGY_SHARE * ref * ref:
+    if spring * spring + k * m_r * dv * dv > SWING_ENERGY_SHARE * ref * ref:
         return P[Par.SWING_STEP]
     return math.inf
 
@@ -60,13 +72,13 @@ def dynamic_step(y, dy, P, M, F, A):
     """
     Return the step cap of the state-dependent stiff terms [s] (never below MIN_STEP_S).
 
-    The elastic linkage swinging after the ring releases the sleeve (``swing_step``);
+    The linkage or servo swinging after the ring releases the sleeve (``swing_step``);
     the slip slope of mu at the cone force; a free ring (far lighter than the gear) or
     the gear on the hub closing its slip on the cone: the step resolves that closing
     time, so the zero slip is located, not chattered across or stepped over and back.
     """
     cap = math.inf
-    if elastic_linkage(P) and released(int(M[Mode.PHASE])):
+    if (elastic_linkage(P) or P[Par.VELOCITY_MODE] != 0.0) and released(int(M[Mode.PHASE])):
         cap = swing_step(y, dy, P, F, A)
     ring_free = int(M[Mode.RING_MODE]) == RingMode.FREE
     if P[Par.MU_SLOPE_MAX] != 0.0 and M[Mode.STUCK] == 0.0:
