@@ -6,15 +6,15 @@ alternating fresh processes (each tree first on ``sys.path``, its own numba cach
 default shift of each preset (the preset's knob force, step profile, 1 ms samples, no
 settling) at the mesh angle 0.05 rad (``bench_model.py``'s shift) and averaged over 8
 mesh angles across the dog pitch (a shift's dog contact, and so its cost, depends on
-where the sleeve teeth meet the gaps). Prints the medians over the rounds of each
-process's median of ``--runs`` shifts, and the ratio this tree / ``REV``, with the load.
+where the sleeve teeth meet the gaps). The trees take turns going first (A B, B A, ...).
+Prints the medians over the rounds of each process's median of ``--runs`` shifts and the
+median and range of the rounds' ratios this tree / ``REV``, with the load.
 
 Run: ``.venv/bin/python benchmarks/bench_model_ab.py REV [--rounds 8] [--runs 40]``
 (the first round of a tree compiles its kernel, 20 s to 2 min, not timed).
 """
 
 import argparse
-import math
 import os
 import pathlib
 import statistics
@@ -74,8 +74,9 @@ def main() -> None:
             time_tree(root, 1)   # compile or load the kernel, not timed
         load = os.getloadavg()
         walls = {name: [] for name in trees}
-        for _ in range(args.rounds):
-            for name, root in trees.items():
+        for i in range(args.rounds):
+            # A, B, B, A, ...: the tree that runs first in a round gets no advantage.
+            for name, root in (list(trees.items()) if i % 2 == 0 else reversed(trees.items())):
                 walls[name].append(time_tree(root, args.runs))
     load = f'{load[0]:.2f} .. {os.getloadavg()[0]:.2f}'
     print(f'one default shift, {args.rounds} interleaved rounds x {args.runs} shifts, '
@@ -83,12 +84,14 @@ def main() -> None:
     cases = [(p, a) for p in PRESETS for a in ANGLES]
     medians = {name: [statistics.median(r[i] for r in rows) for i in range(len(cases))]
                for name, rows in walls.items()}
-    print(f'{"case":44s}' + ''.join(f'{name:>14s}' for name in trees) + '   ratio')
+    print(f'{"case":44s}' + ''.join(f'{name:>14s}' for name in trees)
+          + '   ratio (of each round: median, range)')
     for i, (preset, angle) in enumerate(cases):
         this, that = medians['this tree'][i], medians[args.rev][i]
+        ratios = [a[i] / b[i] for a, b in zip(walls['this tree'], walls[args.rev])]
         label = f'{preset}, mesh angle {angle if angle != "pitch" else "8 over the pitch"}'
         print(f'{label:44s}{1e3 * this:11.3f} ms{1e3 * that:11.3f} ms   '
-              f'{this / that if that and not math.isnan(that) else math.nan:.2f}')
+              f'{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f})')
 
 
 if __name__ == '__main__':
