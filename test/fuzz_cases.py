@@ -12,7 +12,9 @@ shift and returns the names of what went wrong (empty: all invariants held).
 """
 
 from dataclasses import dataclass, field
+import json
 import math
+import pathlib
 from typing import Any, Dict, FrozenSet, List, Optional
 
 import numpy as np
@@ -241,3 +243,11 @@ def at_rest(res: Any) -> bool:
 def phase_reached(res: Any, phase: Phase) -> bool:
     """Return True if the run ever entered ``phase``."""
     return any(ev.to_phase == phase for ev in res.events)
+
+
+REGRESSIONS = pathlib.Path(__file__).resolve().parent / 'fixtures' / 'fuzz_regressions.json'
+
+
+def regression_case(name: str) -> Case:
+    """Return the fuzz shift ``name`` of ``fixtures/fuzz_regressions.json``."""
+    return Case(**json.loads(REGRESSIONS.read_text(encoding='utf-8'))[name])

@@ -7,7 +7,8 @@ parameter ranges, and each reproducer of the issue as a regression test.
 
 import math
 
-from fuzz_cases import _simulate, at_rest, Case, full_range_case, judge, run_case, typical_case
+from fuzz_cases import (_simulate, at_rest, full_range_case, judge, regression_case,
+                        run_case, typical_case)
 from model_helpers import run_until
 import numpy as np
 import pytest
@@ -349,22 +350,7 @@ def test_the_cone_does_not_step_over_a_light_hubs_zero_slip_and_back() -> None:
     # substep of 0.66 ms stepped over the zero slip and back (RK4 stages at the wrong
     # sign), and the cone friction ledger fell by 0.01 J. The step now ends past the
     # cone's closing time, where the slip-zero guard locates it.
-    from fuzz_cases import Case
-    case = Case('heavy_truck', {
-        'cone.half_angle_deg': 7.1717, 'cone.mean_radius_m': 0.059192,
-        'cone.friction_coefficient': 0.11962, 'cone.oil_film_drag_nms': 0.0012444,
-        'chamfer.ring_pointing_angle_deg': 118.6394, 'chamfer.ring_friction_coefficient': 0.07196,
-        'chamfer.gear_pointing_angle_deg': 117.3886, 'chamfer.gear_friction_coefficient': 0.07456,
-        'input.inertia_kgm2': 0.43774, 'input.drag_coulomb_nm': 9.7661,
-        'input.drag_viscous_nms': 0.0015152, 'ring.mass_kg': 0.35754, 'sleeve.mass_kg': 2.1369,
-        'sleeve.travel_m': 0.013574, 'sleeve.ring_chamfer_position_m': 0.0031324,
-        'sleeve.gear_chamfer_position_m': 0.0073090, 'gear.dog_teeth': 51,
-        'detent.ramp_angle_deg': 49.056, 'detent.friction_coefficient': 0.088048,
-        'detent.spring_stiffness_n_per_m': 14345.6, 'linkage.ratio': 18.0,
-        'linkage.efficiency': 0.92, 'linkage.stiffness_n_per_m': 11316226.9,
-        'ring.axial_stiffness_n_per_m': 0.0, 'cone.static_friction_coefficient': 0.15540},
-        165.17270580018965, 149.24818962545842, 239.30844557383386, 0.5669543298426768,
-        'step', 0.08, 2.0, [])
+    case = regression_case('typical seed 1 run 315')
     out = run_case(case)
     assert not out.defects, out.detail
 
@@ -376,20 +362,7 @@ def test_the_linkage_swing_after_the_ring_releases_the_sleeve_is_resolved() -> N
     # one substep of second_free_fly booked 1.26 J of damping, 0.45 J too much, and
     # the energy balance was off by 2.4 %. The step now resolves the swing until it
     # has decayed: energy, damping and second-bump peak as at a 10x finer max_step_s.
-    case = Case('passenger_car', {
-        'cone.half_angle_deg': 6.4467, 'cone.mean_radius_m': 0.031451,
-        'cone.friction_coefficient': 0.10173, 'cone.oil_film_drag_nms': 0.00020863,
-        'chamfer.ring_pointing_angle_deg': 108.141, 'chamfer.ring_friction_coefficient': 0.11348,
-        'chamfer.gear_pointing_angle_deg': 103.531, 'chamfer.gear_friction_coefficient': 0.089209,
-        'input.inertia_kgm2': 0.017990, 'input.drag_coulomb_nm': 0.82509,
-        'input.drag_viscous_nms': 0.00051250, 'ring.mass_kg': 0.060176, 'sleeve.mass_kg': 0.32466,
-        'sleeve.travel_m': 0.010172, 'sleeve.ring_chamfer_position_m': 0.0024865,
-        'sleeve.gear_chamfer_position_m': 0.0056511, 'gear.dog_teeth': 34,
-        'detent.ramp_angle_deg': 46.1748, 'detent.friction_coefficient': 0.11756,
-        'detent.spring_stiffness_n_per_m': 8951.28, 'linkage.ratio': 5.69443,
-        'linkage.efficiency': 0.90425, 'linkage.stiffness_n_per_m': 302165.6,
-        'ring.axial_stiffness_n_per_m': 0.0, 'cone.static_friction_coefficient': 0.12958},
-        266.742, 262.195, 136.809, 0.80232, 'step', 0.1166, 2.0, [])
+    case = regression_case('typical seed 1 run 155')
     (res, fine), damping = _at_two_max_steps(case), 'damping_loss_j'
     assert res.report['energy_balance_error'] < 1e-3   # 0.048 %; 10x finer 0.026 %
     assert abs(res.states[damping][-1] - fine.states[damping][-1]) < 0.02   # was 0.455 J
@@ -413,20 +386,7 @@ def test_the_servo_swing_after_the_ring_releases_the_sleeve_is_resolved() -> Non
     # resolved by the 0.92 ms smooth step (h*|lambda| = 2), swung after the release and
     # the servo's input work was 0.096 J short: energy error 0.57 %. The step now
     # resolves it: energy and input work as at a 10x finer max_step_s.
-    case = Case('passenger_car', {
-        'cone.half_angle_deg': 6.83407, 'cone.mean_radius_m': 0.029954,
-        'cone.friction_coefficient': 0.110833, 'cone.oil_film_drag_nms': 0.00084840,
-        'chamfer.ring_pointing_angle_deg': 128.5948, 'chamfer.ring_friction_coefficient': 0.11270,
-        'chamfer.gear_pointing_angle_deg': 110.7397, 'chamfer.gear_friction_coefficient': 0.08159,
-        'input.inertia_kgm2': 0.010745, 'input.drag_coulomb_nm': 0.96458,
-        'input.drag_viscous_nms': 0.00028796, 'ring.mass_kg': 0.068423, 'sleeve.mass_kg': 0.45908,
-        'sleeve.travel_m': 0.0080906, 'sleeve.ring_chamfer_position_m': 0.0019777,
-        'sleeve.gear_chamfer_position_m': 0.0044948, 'gear.dog_teeth': 40,
-        'detent.ramp_angle_deg': 42.1582, 'detent.friction_coefficient': 0.097135,
-        'detent.spring_stiffness_n_per_m': 12525.84, 'linkage.ratio': 7.3197,
-        'linkage.efficiency': 0.92220, 'linkage.stiffness_n_per_m': 136216.5,
-        'ring.axial_stiffness_n_per_m': 7959431.9, 'cone.static_friction_coefficient': 0.12578},
-        131.8087, 98.08447, 115.8956, 0.453388, 'velocity', 0.0872753, 2.0, [])
+    case = regression_case('typical seed 1 run 46')
     (res, fine), work = _at_two_max_steps(case), 'input_work_j'
     assert res.report['energy_balance_error'] < 1e-3   # 0.035 %; 10x finer 0.0066 %
     assert abs(res.states[work][-1] - fine.states[work][-1]) < 0.01   # was 0.096 J
