@@ -94,43 +94,62 @@ def dynamic_step(y, dy, P, M, F, A):
         if torque > 0.0:
             j_red = 1.0 / (1.0 / P[Par.J1] + 1.0 / P[Par.JHUB])
             cap = min(cap, 2.0 * j_red * abs(y[W_G] - y[W_O]) / torque)
+    if in_dog_contact(int(M[Mode.PHASE])):
+        cap = min(cap, _tooth_friction_step(P, F))
+    if int(M[Mode.PHASE]) == Phase.PRESYNC:
+        cap = min(cap, _presync_step(y, P, M, F, ring_free))
+    return max(cap, MIN_STEP_S)
+
+
+@kernel(inline=True)
+def _tooth_friction_step(P, F):
+    """
+    Return the cap of the dog tooth friction's regularisation in contact [s].
+
+    tanh(slide/0.05 m/s) is a stiff damper on the sleeve near sticking (mu*N/0.05
+    m/s): resolved, as the held step resolves the fork (a truck's flank friction was
+    2.7 % off its peak at the 1e-4 s contact step).
+    """
     normal = F[Force.GEAR_TOOTH_NORMAL_N]
-    if normal > 0.0 and in_dog_contact(int(M[Mode.PHASE])):
-        # The tooth friction's regularisation (tanh(slide/0.05 m/s)) is a stiff damper
-        # on the sleeve near sticking (mu*N/0.05 m/s): resolve it, as the held step
-        # resolves the fork (a truck's flank friction was 2.7 % off its peak at 1e-4 s).
+    if normal > 0.0:
         th = F[Force.GEAR_TOOTH_FRICTION_N] / (P[Par.MU_GEAR] * normal)
         damp = P[Par.MU_GEAR] * normal * (1.0 - th * th) / FRICTION_SPEED_M_S
         if damp > 0.0:
-            cap = min(cap, RESOLVED_RATE_STEP * P[Par.M_SLEEVE] / damp)
-    if int(M[Mode.PHASE]) == Phase.PRESYNC:
-        if ring_free:
-            torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
-            if torque > 0.0:
-                cap = min(cap, 0.5 * P[Par.JR] * abs(y[W_G] - y[W_SR]) / torque)
-        # The detent friction's regularisation (tanh(v/0.02 m/s)) is a stiff damper on
-        # a sleeve that the detent holds near rest: resolve it there.
-        th = math.tanh(y[V_SL] / SMOOTH_SPEED_M_S)
-        t_fwd = math.tan(P[Par.ATAN_GAMMA] + P[Par.ATAN_MU_DETENT])
-        slope = max(P[Par.ATAN_MU_DETENT] * (1.0 + t_fwd * t_fwd), P[Par.MU_DETENT])
-        damp = F[Force.DETENT_SPRING_N] * slope * (1.0 - th * th) / SMOOTH_SPEED_M_S
-        if damp > 0.0:
-            cap = min(cap, 2.0 * P[Par.M_SLEEVE] / damp)
-        if M[Mode.RELEASED] == 0.0:
-            # The rounded bottom of the detent notch is stiff within a few roundings of
-            # the seat; a sleeve moving or driven towards the seat does not step over it.
-            side = notch_side(y)
-            k = F[Force.DETENT_SPRING_N] * P[Par.TAN_GAMMA] * (1.0 - side * side) / NOTCH_ROUND_M
-            if k > 0.0:
-                cap = min(cap, 2.0 * math.sqrt(P[Par.M_SLEEVE] / k))
-            gap, v = y[X_SL] - y[X_SD], y[V_SL]
-            a = (F[Force.SLEEVE_FORCE_N] - F[Force.DETENT_AXIAL_N]) / P[Par.M_SLEEVE]
-            reach = abs(gap) + NOTCH_ROUND_M
-            if gap * v < 0.0:
-                cap = min(cap, reach / abs(v))
-            if gap * a < 0.0:
-                cap = min(cap, math.sqrt(2.0 * reach / abs(a)))
-    return max(cap, MIN_STEP_S)
+            return RESOLVED_RATE_STEP * P[Par.M_SLEEVE] / damp
+    return math.inf
+
+
+@kernel(inline=True)
+def _presync_step(y, P, M, F, ring_free):
+    """Return the caps of ``presync`` [s]: a free ring's grip, the detent's friction and seat."""
+    cap = math.inf
+    if ring_free:
+        torque = P[Par.MU0] * abs(F[Force.CONE_AXIAL_N]) * P[Par.CAP]
+        if torque > 0.0:
+            cap = min(cap, 0.5 * P[Par.JR] * abs(y[W_G] - y[W_SR]) / torque)
+    # The detent friction's regularisation (tanh(v/0.02 m/s)) is a stiff damper on
+    # a sleeve that the detent holds near rest: resolve it there.
+    th = math.tanh(y[V_SL] / SMOOTH_SPEED_M_S)
+    t_fwd = math.tan(P[Par.ATAN_GAMMA] + P[Par.ATAN_MU_DETENT])
+    slope = max(P[Par.ATAN_MU_DETENT] * (1.0 + t_fwd * t_fwd), P[Par.MU_DETENT])
+    damp = F[Force.DETENT_SPRING_N] * slope * (1.0 - th * th) / SMOOTH_SPEED_M_S
+    if damp > 0.0:
+        cap = min(cap, 2.0 * P[Par.M_SLEEVE] / damp)
+    if M[Mode.RELEASED] == 0.0:
+        # The rounded bottom of the detent notch is stiff within a few roundings of
+        # the seat; a sleeve moving or driven towards the seat does not step over it.
+        side = notch_side(y)
+        k = F[Force.DETENT_SPRING_N] * P[Par.TAN_GAMMA] * (1.0 - side * side) / NOTCH_ROUND_M
+        if k > 0.0:
+            cap = min(cap, 2.0 * math.sqrt(P[Par.M_SLEEVE] / k))
+        gap, v = y[X_SL] - y[X_SD], y[V_SL]
+        a = (F[Force.SLEEVE_FORCE_N] - F[Force.DETENT_AXIAL_N]) / P[Par.M_SLEEVE]
+        reach = abs(gap) + NOTCH_ROUND_M
+        if gap * v < 0.0:
+            cap = min(cap, reach / abs(v))
+        if gap * a < 0.0:
+            cap = min(cap, math.sqrt(2.0 * reach / abs(a)))
+    return cap
 
 
 @kernel(inline=True)
