@@ -244,7 +244,9 @@ def _run_series(sync: Synchronizer, profile: Profile, sample_s: float, n_max: in
             end_at = sync.t + settle_s
             n = k if sync.t >= end_at else min(n, k + 1 + int(np.searchsorted(
                 starts[k:] + sample_s, end_at)))
-    return k, report, events, CommandLog(starts[:k], sample_s, knob[:k], velocity[:k])
+    # Copies, as the samples are: a result does not hold the arrays of duration_s.
+    return k, report, events, CommandLog(starts[:k].copy(), sample_s, knob[:k].copy(),
+                                         velocity[:k].copy())
 
 
 def warm_up() -> None:
