@@ -18,11 +18,11 @@ GUARD_NAMES = ('shift_start', 'pull_back', 'ring_contact', 'neutral_reached',
                'detent_release', 'ring_index', 'ring_grip', 'slip_zero', 'unstick',
                'ring_chamfer', 'locked', 'unblocked', 'sleeve_released', 'ring_aligned',
                'chamfer_separation', 'dog_plane', 'contact', 'chamfers_passed', 'end_stop',
-               'ring_reblock', 'return_stop', 'disengage')
+               'ring_reblock', 'return_stop', 'disengage', 'flank')
 (SHIFT_START, PULL_BACK, RING_CONTACT, NEUTRAL_REACHED, DETENT_RELEASE, RING_INDEX, RING_GRIP,
  SLIP_ZERO, UNSTICK, RING_CHAMFER, LOCKED, UNBLOCKED, SLEEVE_RELEASED, RING_ALIGNED,
  CHAMFER_SEPARATION, DOG_PLANE, CONTACT, CHAMFERS_PASSED, END_STOP, RING_REBLOCK,
- RETURN_STOP, DISENGAGE) = range(len(GUARD_NAMES))
+ RETURN_STOP, DISENGAGE, FLANK) = range(len(GUARD_NAMES))
 
 
 @kernel(inline=True)
@@ -95,6 +95,15 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
         return M[Mode.INDEX_SIGN] * y[PHI_SR] - P[Par.INDEX_PLAY]
     if gid == DISENGAGE:
         return _pulled(P, A)
+    if gid == FLANK:
+        # Past the chamfers the contact passes from the chamfer to the flank where their
+        # penetrations (``contact.penetration``) are equal: the force turns there.
+        z = y[X_SL] - P[Par.X_GEAR_CHAMFER]
+        if M[Mode.ON_FLANK] != 0.0 or z < P[Par.DOG_PASS]:
+            return INACTIVE
+        a = abs(mesh_arc(y, P, M))
+        edge = P[Par.HALF_PITCH_ARC] - 2.0 * P[Par.LAND_HALF]
+        return (a + z * P[Par.TAN_DOG] - edge) * P[Par.COS_DOG] - (a - P[Par.BACKLASH_ARC])
     if gid == RETURN_STOP:
         return y[X_SL] - P[Par.TRAVEL] if returning else INACTIVE
     return y[X_SL] - P[Par.TRAVEL]   # END_STOP

@@ -129,6 +129,7 @@ class Mode(Slots):
     MESH_OFFSET = auto()      # mesh angle offset fixed at the dog plane [rad]
     BLOCK_POS = auto()        # sleeve position when it blocked on the ring [m]
     RING_DEFL = auto()        # quasi-static axial ring deflection [m]
+    ON_FLANK = auto()         # 1.0 once the dog contact has passed to the flank
 
 
 class RingMode(IntEnum):

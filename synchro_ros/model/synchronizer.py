@@ -107,9 +107,8 @@ class Synchronizer:
         self.F, self.A, self.PK = np.zeros(L.N_FORCES), np.zeros(L.N_AUX), np.zeros(L.N_PEAKS)
         self._dy = np.zeros(N_STATE)
         y = np.zeros(N_STATE)
-        y[W_G], y[W_O], y[W_D] = ini.input_speed_rad_s, ini.output_speed_rad_s, \
-            ini.output_speed_rad_s
-        y[W_SR] = ini.output_speed_rad_s
+        y[W_G] = ini.input_speed_rad_s
+        y[W_O] = y[W_D] = y[W_SR] = ini.output_speed_rad_s
         y[T_RING] = ini.ring_temperature_k if ini.ring_temperature_k is not None else \
             self.p.thermal.oil_temperature_k
         self.y = y
@@ -142,6 +141,7 @@ class Synchronizer:
     returning = _mode(Mode.RETURNING)
     cone_stuck = _mode(Mode.STUCK)
     detent_released = _mode(Mode.RELEASED)
+    on_flank = _mode(Mode.ON_FLANK)
     ring_slip_sign = _mode(Mode.RING_SLIP_SIGN, float)
     slip_sign = _mode(Mode.SLIP_SIGN, float)
     index_sign = _mode(Mode.INDEX_SIGN, float)

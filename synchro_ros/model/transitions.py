@@ -31,6 +31,7 @@ class Host(Protocol):
     returning: bool
     cone_stuck: bool
     detent_released: bool
+    on_flank: bool                 # the dog contact has passed to the flank
     slip_sign: float
     ring_slip_sign: float
     index_sign: float
@@ -286,7 +287,13 @@ class Transitions:
 
     def _h_chamfers_passed(self) -> None:
         h = self.host
+        h.on_flank = False
         h.enter(Phase.LAST_FREE_FLY, 'dog chamfers passed')
+
+    def _h_flank(self) -> None:
+        h = self.host
+        h.on_flank = True
+        h.note('dog contact on the flank')
 
     def _h_end_stop(self) -> None:
         h = self.host
@@ -342,7 +349,8 @@ EVENTS: Dict[Phase, Tuple[Tuple[str, int, Handler], ...]] = {
                               ) + _SLIP + _PULL + _STOP,
     Phase.GEAR_TURNING: (('chamfers_passed', G.CHAMFERS_PASSED, T._h_chamfers_passed),
                          ) + _SLIP + _PULL + _STOP,
-    Phase.LAST_FREE_FLY: (('end_stop', G.END_STOP, T._h_end_stop),) + _SLIP + _PULL + _STOP,
+    Phase.LAST_FREE_FLY: (('end_stop', G.END_STOP, T._h_end_stop), ('flank', G.FLANK, T._h_flank),
+                          ) + _SLIP + _PULL + _STOP,
     Phase.ENGAGED: (('disengage', G.DISENGAGE, T._h_pull_back),),
     Phase.CLASH: (('disengage', G.DISENGAGE, T._h_pull_back),),
 }
