@@ -37,13 +37,34 @@ def penetration(half_pitch, land, backlash, dog_pass, sin_dog, cos_dog, tan_dog,
         return z, 1.0, 0.0
     a = abs(s)
     edge = half_pitch - 2.0 * land
-    best = ((a + z * tan_dog - edge) * cos_dog, sin_dog, cos_dog)   # chamfers
+    best = (_into_chamfer(half_pitch, land, cos_dog, tan_dog, z, a), sin_dog, cos_dog)
     if z < dog_pass:
         if a > edge and z < best[0]:
             best = (z, 1.0, 0.0)                                    # tip lands
     elif a - backlash < best[0]:
         best = (a - backlash, 0.0, 1.0)                             # flanks
     return best
+
+
+@kernel(inline=True)
+def _into_chamfer(half_pitch, land, cos_dog, tan_dog, z, a):
+    """Return the penetration into the chamfer at (z, abs(s)) = (z, a) [m]."""
+    return (a + z * tan_dog - (half_pitch - 2.0 * land)) * cos_dog
+
+
+@kernel(inline=True)
+def flank_ahead(half_pitch, land, backlash, dog_pass, cos_dog, tan_dog, z, s):
+    """
+    Return how far the flank is the nearer surface past the chamfers [m] (< 0: the chamfer).
+
+    Past the dog chamfers (``z >= dog_pass``) ``penetration`` passes from the chamfer
+    to the flank where this crosses zero, and the contact force turns there; before
+    them, -inf.
+    """
+    if z < dog_pass:
+        return -math.inf
+    a = abs(s)
+    return _into_chamfer(half_pitch, land, cos_dog, tan_dog, z, a) - (a - backlash)
 
 
 @kernel(inline=True)

@@ -7,7 +7,7 @@ right-hand side evaluation at ``y`` left in ``F`` and ``A``.  Which guards each 
 watches, and what happens when one fires, is the table ``transitions.EVENTS``.
 """
 
-from synchro_ros.model.contact import mesh_arc, penetration
+from synchro_ros.model.contact import flank_ahead, mesh_arc, penetration
 from synchro_ros.model.jit import kernel
 from synchro_ros.model.layout import Aux, Mode, Par, RingMode
 from synchro_ros.model.state import Force, PHI_SR, V_SL, W_G, W_O, W_SR, X_SD, X_SL
@@ -95,15 +95,12 @@ def guard(gid, y, P, M, F, A):  # noqa: C901 - one branch per guard, as a table
         return M[Mode.INDEX_SIGN] * y[PHI_SR] - P[Par.INDEX_PLAY]
     if gid == DISENGAGE:
         return _pulled(P, A)
-    if gid == FLANK:
-        # Past the chamfers the contact passes from the chamfer to the flank where their
-        # penetrations (``contact.penetration``) are equal: the force turns there.
-        z = y[X_SL] - P[Par.X_GEAR_CHAMFER]
-        if M[Mode.ON_FLANK] != 0.0 or z < P[Par.DOG_PASS]:
+    if gid == FLANK:   # the contact passes from the chamfer to the flank
+        if M[Mode.ON_FLANK] != 0.0:
             return INACTIVE
-        a = abs(mesh_arc(y, P, M))
-        edge = P[Par.HALF_PITCH_ARC] - 2.0 * P[Par.LAND_HALF]
-        return (a + z * P[Par.TAN_DOG] - edge) * P[Par.COS_DOG] - (a - P[Par.BACKLASH_ARC])
+        return max(flank_ahead(P[Par.HALF_PITCH_ARC], P[Par.LAND_HALF], P[Par.BACKLASH_ARC],
+                               P[Par.DOG_PASS], P[Par.COS_DOG], P[Par.TAN_DOG],
+                               y[X_SL] - P[Par.X_GEAR_CHAMFER], mesh_arc(y, P, M)), INACTIVE)
     if gid == RETURN_STOP:
         return y[X_SL] - P[Par.TRAVEL] if returning else INACTIVE
     return y[X_SL] - P[Par.TRAVEL]   # END_STOP
